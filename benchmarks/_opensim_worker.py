@@ -2,6 +2,8 @@
 
     python _opensim_worker.py ik '{"model": ..., "trc": ..., "start": 0.4, "end": 1.6, ...}'
     python _opensim_worker.py id '{"model": ..., "coordinates": ..., "external_loads": ...}'
+    python _opensim_worker.py replay '{"model": ..., "motion": ..., "trc": ...}'
+    python _opensim_worker.py loads '{"model": ..., "coordinates": ..., "external_loads": ...}'
 
 Prints one JSON line.  Every time is measured here around the OpenSim call itself, so
 interpreter start-up, ``import opensim`` and loading the model never count; both the
@@ -208,10 +210,73 @@ def id_(a: dict) -> dict:
     }
 
 
+def replay(a: dict) -> dict:
+    """Load a motion file into the model and pose it frame by frame: which columns the
+    model takes, and how far its markers land from the measured ones (m)."""
+    _quiet()
+    model = osim.Model(a["model"])
+    state = model.initSystem()
+    table = osim.TimeSeriesTable(a["motion"])
+    labels = list(table.getColumnLabels())
+    coords = model.getCoordinateSet()
+    names = [coords.get(i).getName() for i in range(coords.getSize())]
+    in_degrees = table.getTableMetaDataAsString("inDegrees").strip().lower() == "yes"
+    trc = osim.TimeSeriesTableVec3(a["trc"])
+    scale = 0.001 if trc.getTableMetaDataAsString("Units").strip().lower() == "mm" else 1.0
+    trc_labels = list(trc.getColumnLabels())
+    markers = model.getMarkerSet()
+    common = [markers.get(i).getName() for i in range(markers.getSize())
+              if markers.get(i).getName() in trc_labels]
+    trc_times = list(trc.getIndependentColumn())
+    per_frame = []
+    for r, t in enumerate(table.getIndependentColumn()):
+        row = table.getRowAtIndex(r)
+        for j, label in enumerate(labels):
+            if label in names:
+                c = coords.get(label)
+                v = row[j]
+                if in_degrees and c.getMotionType() == 1:  # rotational
+                    v = v * 3.141592653589793 / 180.0
+                c.setValue(state, v, False)
+        model.realizePosition(state)
+        k = min(range(len(trc_times)), key=lambda i: abs(trc_times[i] - t))
+        measured = trc.getRowAtIndex(k)
+        d = []
+        for m in common:
+            p = markers.get(m).getLocationInGround(state)
+            q = measured[trc_labels.index(m)]
+            if q[0] == q[0]:  # not NaN
+                d.append(sum((p[i] - q[i] * scale) ** 2 for i in range(3)) ** 0.5)
+        per_frame.append(sum(d) / len(d))
+    return {
+        "opensim_version": osim.__version__,
+        "columns": labels,
+        "taken": [x for x in labels if x in names],
+        "model_coordinates_missing": [n for n in names if n not in labels],
+        "markers": len(common),
+        "frames": len(per_frame),
+        "mean_marker_distance_m": sum(per_frame) / len(per_frame),
+        "max_frame_marker_distance_m": max(per_frame),
+    }
+
+
+def loads(a: dict) -> dict:
+    """InverseDynamicsTool once with the given coordinates and ExternalLoads file."""
+    _quiet()
+    out = Path(a["out_dir"])
+    out.mkdir(parents=True, exist_ok=True)
+    model = osim.Model(a["model"])
+    _, _, ok = _id_tool(a, model, a["start"], a["end"], out, a.get("name", "id.sto"))
+    if not ok:
+        return {"error": "InverseDynamicsTool.run() returned false"}
+    return {"opensim_version": osim.__version__, "id_sto": str(out / a.get("name", "id.sto")),
+            "frames": _rows(out / a.get("name", "id.sto"))}
+
+
 if __name__ == "__main__":
     task, args = sys.argv[1], json.loads(sys.argv[2])
     try:
-        result = {"ik": ik, "id": id_}[task](args)
+        result = {"ik": ik, "id": id_, "replay": replay, "loads": loads}[task](args)
     except Exception as exc:  # reported to the benchmark, which prints it
         result = {"error": f"{type(exc).__name__}: {exc}"}
     print(json.dumps(result))

@@ -16,6 +16,7 @@ from PySide6.QtGui import QColor, QPalette
 from PySide6.QtWidgets import QApplication
 
 from gaitlab import __version__
+from gaitlab.cli.main import run_command
 from gaitlab.errors import GaitlabError, ParameterError
 
 from .settings import APPLICATION, ORGANISATION, AppSettings
@@ -155,14 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="gaitlab gui", description=gui_command.HELP)
     gui_command.add_arguments(parser)
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        return int(gui_command.run(args) or 0)
-    except KeyboardInterrupt:
-        print("gaitlab: interrupted", file=sys.stderr)
-        return 130
-    except GaitlabError as exc:
-        print(f"gaitlab: error: {exc}", file=sys.stderr)
-        return 1
+    return run_command(gui_command.run, args)
 
 
 if __name__ == "__main__":  # pragma: no cover

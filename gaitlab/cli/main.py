@@ -78,8 +78,16 @@ def main(argv: list[str] | None = None) -> int:
         else:
             parser.print_help()
             return 2
+    return run_command(args._run, args)
+
+
+def run_command(run, args) -> int:
+    """``run(args)`` as a command: its exit status, and every error a user can provoke
+    (a :class:`~gaitlab.errors.GaitlabError`, cancel, Ctrl-C) as one line on standard
+    error with status 1 or 130 instead of a traceback.  The desktop app's own entry point
+    uses it too."""
     try:
-        return int(args._run(args) or 0)
+        return int(run(args) or 0)
     except JobCancelled:
         print("gaitlab: cancelled", file=sys.stderr)
         return 130
