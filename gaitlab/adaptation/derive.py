@@ -35,6 +35,7 @@ from gaitlab.adaptation.parameters import (
     BlendParameters,
     InterpolationParameters,
     RetargetParameters,
+    changed,
 )
 from gaitlab.adaptation.retargeting import retarget
 from gaitlab.errors import ParameterError
@@ -148,28 +149,16 @@ def derived_parameters(retargeting, interpolation, blend, *, other_trial=None,
     return out
 
 
+#: Short name of each changed parameter in a derived trial's name.
+_SLUG = {"scale": "scale{:g}", "femur_tibia": "ft{:g}", "upper_lower": "ul{:g}",
+         "structure": "{}dof", "step_length": "step{:g}", "erect": "erect{:g}",
+         "velocity": "vel{:g}", "weight": "blend{:g}"}
+
+
 def _describe(retargeting, interpolation, blend) -> str:
-    parts = []
-    if retargeting is not None:
-        r = retargeting
-        if r.scale != 1.0:
-            parts.append(f"scale{r.scale:g}")
-        if r.femur_tibia is not None:
-            parts.append(f"ft{r.femur_tibia:g}")
-        if r.upper_lower is not None:
-            parts.append(f"ul{r.upper_lower:g}")
-        if r.structure is not None:
-            parts.append(f"{r.structure}dof")
-    if interpolation is not None:
-        i = interpolation
-        if i.step_length != 1.0:
-            parts.append(f"step{i.step_length:g}")
-        if i.erect != 1.0:
-            parts.append(f"erect{i.erect:g}")
-        if i.velocity != 1.0:
-            parts.append(f"vel{i.velocity:g}")
-    if blend is not None:
-        parts.append(f"blend{blend.weight:g}")
+    parts = [_SLUG[name].format(value)
+             for params in (retargeting, interpolation, blend) if params is not None
+             for name, value in changed(params) if name in _SLUG]
     return "-".join(parts) or "copy"
 
 

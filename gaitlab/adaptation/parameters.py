@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from gaitlab.errors import ParameterError
@@ -44,6 +44,7 @@ __all__ = [
     "RetargetParameters",
     "InterpolationParameters",
     "BlendParameters",
+    "changed",
 ]
 
 #: Allowed ranges, inclusive.
@@ -72,6 +73,23 @@ MASS_RULES = ("tables", "keep", "cube")
 #: removes any drift relative to the ground while the foot is flat; ``preserve`` keeps
 #: the transformed original foot path as it is (it slides exactly as the original did).
 PLANT_MODES = ("lock", "preserve")
+
+
+#: Fields that say *how* an adaptation is carried out rather than what it changes.
+_HOW = ("mass_rule", "plant", "side")
+#: Neutral values of the factors (every other field is neutral when None).
+_NEUTRAL = {"scale": 1.0, "step_length": 1.0, "erect": 1.0, "velocity": 1.0, "weight": 0.0}
+
+
+def changed(params: Any) -> list[tuple[str, Any]]:
+    """``(field, value)`` of every parameter of ``params`` that is not neutral, in the
+    dataclass' order: what an adaptation changes, for names and descriptions."""
+    out = []
+    for f in fields(params):
+        v = getattr(params, f.name)
+        if f.name not in _HOW and v != _NEUTRAL.get(f.name) and v is not None:
+            out.append((f.name, v))
+    return out
 
 
 def _number(name: str, value: Any) -> float:

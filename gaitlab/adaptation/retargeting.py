@@ -37,7 +37,7 @@ import numpy as np
 
 from gaitlab.adaptation.foot_planting import plant_feet, transformed_targets
 from gaitlab.adaptation.motion import Motion
-from gaitlab.adaptation.parameters import RetargetParameters
+from gaitlab.adaptation.parameters import RetargetParameters, changed
 from gaitlab.model.body_model import BodyModel, Subject, build_body_model
 from gaitlab.model.skeleton import Skeleton, build_skeleton
 
@@ -224,19 +224,13 @@ def retarget(motion: Motion, params: RetargetParameters) -> Motion:
     return planted
 
 
+#: How each changed parameter reads in a retargeted motion's notes.
+_LABEL = {"scale": "scale x{:g}", "femur_tibia": "femur/tibia {:g}",
+          "upper_lower": "upper/lower {:g}", "structure": "{} dofs", "mass_kg": "mass {:g} kg",
+          "gender": "{}"}
+
+
 def _describe(params: RetargetParameters) -> str:
-    parts = []
-    if params.scale != 1.0:
-        parts.append(f"scale x{params.scale:g}")
-    if params.femur_tibia is not None:
-        parts.append(f"femur/tibia {params.femur_tibia:g}")
-    if params.upper_lower is not None:
-        parts.append(f"upper/lower {params.upper_lower:g}")
-    if params.structure is not None:
-        parts.append(f"{params.structure} dofs")
-    if params.mass_kg is not None:
-        parts.append(f"mass {params.mass_kg:g} kg")
-    if params.gender is not None:
-        parts.append(params.gender)
-    return ", ".join(parts) or "unchanged"
+    return ", ".join(_LABEL[name].format(value) for name, value in changed(params)
+                     if name in _LABEL) or "unchanged"
 
