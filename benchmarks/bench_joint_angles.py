@@ -21,12 +21,19 @@ Same trial and frames on both sides: OpenSim's example subject01_walk1.trc, 0.4-
 
 Prints the per-frame times and the ratios, and gaitlab's per-frame time on a long trial
 (the window repeated to ``--long-frames`` frames), where fixed costs vanish.
+
+The per-frame solvers are compiled by numba on first use and cached on disk; the timed
+runs come after that.  The first use is measured too, in fresh processes: once with an
+empty numba cache (compilation, as after a fresh install) and once with the cache that
+compilation left (every later start).  ``--no-cold-start`` skips it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import tempfile
 from dataclasses import replace
@@ -78,6 +85,47 @@ def _reconstruct_frames(ms, static_cs, model, dof, markers):
     return opensim_coordinates(model.skeleton, q, frames)
 
 
+# A fresh process: import, calibrate and reconstruct twice, timing each step (CPU, wall).
+_COLD_START = r"""
+import json, sys, time
+def clock():
+    return time.process_time(), time.perf_counter()
+def since(c):
+    return time.process_time() - c[0], time.perf_counter() - c[1]
+out = {}
+c = clock()
+import numba  # noqa
+out["numba_import"] = since(c)
+c = clock()
+sys.path.insert(0, sys.argv[1])
+import bench_joint_angles as B
+import gaitlab.io, gaitlab.kinematics.gaps, gaitlab.kinematics.joint_angles  # noqa
+import gaitlab.model.joint_centres, gaitlab.model.markersets  # noqa
+out["import"] = since(c)
+for key in ("first", "second"):
+    c = clock()
+    ms, static_cs, model, window = B._setup(38)
+    B._reconstruct_frames(ms, static_cs, model, 38, window)
+    out[key] = since(c)
+print(json.dumps(out))
+"""
+
+
+def _cold_start(cache_dir: str | None) -> dict[str, tuple[float, float]] | str:
+    """Times of :data:`_COLD_START` in a fresh interpreter with the numba cache in
+    ``cache_dir`` (None: numba's own, the one the timed runs used)."""
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    try:
+        done = subprocess.run([sys.executable, "-c", _COLD_START, str(Path(__file__).parent)],
+                              env=env, capture_output=True, text=True, timeout=600,
+                              cwd=str(C.REPO))
+        return json.loads(done.stdout.strip().splitlines()[-1])
+    except (subprocess.SubprocessError, ValueError, IndexError, OSError) as exc:
+        return f"failed: {exc}"
+
+
 def _read_mot(path: str) -> dict[str, np.ndarray]:
     lines = Path(path).read_text().splitlines()
     head = next(i for i, s in enumerate(lines) if s.strip().lower() == "endheader")
@@ -92,6 +140,8 @@ def main() -> int:
     ap.add_argument("--long-frames", type=int, default=60000,
                     help="frames of the long trial for the marginal per-frame time")
     ap.add_argument("--no-opensim", action="store_true", help="gaitlab's numbers only")
+    ap.add_argument("--no-cold-start", action="store_true",
+                    help="skip the first-use times in fresh processes (numba compilation)")
     args = ap.parse_args()
     C.check_data()
     C.header(f"Joint angles per frame: gaitlab ({args.dof} dofs) vs OpenSim IK")
@@ -147,11 +197,28 @@ def main() -> int:
     lf = args.long_frames
     print(f"  long trial, {lf} frames: {g_long.cpu_s:.2f} s = {C.us(g_long.cpu_s / lf)}/frame "
           f"[{C.us(g_long.wall_s / lf)}]")
+    cold = {}
+    if not args.no_cold_start:
+        with tempfile.TemporaryDirectory() as empty:
+            cold = {"empty_cache": _cold_start(empty), "cached": _cold_start(None)}
+        print("  first use in a fresh process (static trial, calibration, reconstruction of "
+              "the window; CPU [wall]):")
+        for key, what in (("empty_cache", "empty numba cache (compiles, as after install)"),
+                          ("cached", "numba cache filled (every later start)")):
+            t = cold[key]
+            if isinstance(t, str):
+                print(f"    {what}: {t}")
+                continue
+            extra = t["first"][0] - t["second"][0]
+            print(f"    {what}: import numba {C.ms(t['numba_import'][0])}, then gaitlab "
+                  f"{C.ms(t['import'][0])}; first {C.ms(t['first'][0])} "
+                  f"[{C.ms(t['first'][1])}], second {C.ms(t['second'][0])}: "
+                  f"{C.ms(extra)} more the first time")
 
     result: dict = {"frames": n, "dof": args.dof,
                     "gaitlab_cpu_s": g.cpu_s, "gaitlab_wall_s": g.wall_s,
                     "gaitlab_read_cpu_s": g_read.cpu_s, "gaitlab_model_cpu_s": g_model.cpu_s,
-                    "gaitlab_long_per_frame_cpu_s": g_long.cpu_s / lf}
+                    "gaitlab_long_per_frame_cpu_s": g_long.cpu_s / lf, "cold_start": cold}
     if args.no_opensim:
         print("\nOpenSim: skipped (--no-opensim)")
         print(json.dumps(result))

@@ -1,6 +1,7 @@
 """Joint angles on the skeleton, as the method describes (Pronost & Dumont 2007, §5.1).
 
-For every frame at once (numpy, no per-frame Python loop):
+For every frame at once (compiled loops over the frames, :mod:`._kernels`; no per-frame
+Python loop):
 
 * the **root** (pelvis) takes the anatomical pelvis frame (ASIS and sacrum, ISB);
 * a **pin** joint's angle is the angle between the parent's and the child's limb vectors
@@ -39,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gaitlab.kinematics import _kernels
 from gaitlab.model import _soa as soa
 from gaitlab.model.joint_centres import CentreSet
 from gaitlab.model.skeleton import (
@@ -88,8 +90,9 @@ def _mt(a: np.ndarray) -> np.ndarray:
 
 
 # The solver works components first (vectors (3, ...), matrices (3, 3, ...): see
-# gaitlab.model._soa), the joints of both sides stacked on one axis: a few numpy calls
-# per joint pair, each streaming contiguous memory over the frames.
+# gaitlab.model._soa), each joint and its left twin in one compiled call (._kernels).
+# The numpy form of the minimal rotation below is kept for the package's users and the
+# tests (it is the formula the kernels compile).
 
 # [v]x (9 entries) as a linear map of v, and the identity's entries.
 _SKEW9 = np.zeros((9, 3))
@@ -125,60 +128,6 @@ def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return soa.frames_matrices(_s_min_rotation(soa.vectors(a), soa.vectors(b)))
 
 
-def _s_swing(d: np.ndarray, long: str) -> np.ndarray:
-    """The smallest rotation from the constant long axis (``y`` or ``x``) onto ``d``."""
-    zero = np.zeros(d.shape[1:])
-    # e x d, written out for e = y and e = x
-    v = np.stack([d[2], zero, -d[0]]) if long == "y" else np.stack([zero, -d[2], d[1]])
-    return _s_rotation_from_axis(v, d[1] if long == "y" else d[0])
-
-
-def _s_twist_increments(swing: np.ndarray, d: np.ndarray, long: str) -> np.ndarray:
-    """Twist about the long axis of the minimal rotation between consecutive frames.
-
-    ``swing (3, 3, ..., n)``, ``d (3, ..., n)``: the angle of
-    ``swing[k+1]^T minrot(d[k], d[k+1]) swing[k]`` (a rotation about the long axis),
-    ``(..., n - 1)``; only the two entries that give its angle are formed.
-    """
-    m = _s_min_rotation(d[..., :-1], d[..., 1:])
-    col = 2 if long == "y" else 1
-    u = soa.matvec(m, swing[:, col, ..., :-1])
-    s1 = swing[..., 1:]
-    if long == "y":
-        return np.arctan2(soa.dot(s1[:, 0], u), soa.dot(s1[:, 2], u))
-    return np.arctan2(soa.dot(s1[:, 2], u), soa.dot(s1[:, 1], u))
-
-
-def _s_apply_twist(swing: np.ndarray, psi: np.ndarray, long: str) -> np.ndarray:
-    """``swing @ twist(psi)`` (rotation by ``psi`` about the long axis) ``(3, 3, ...)``."""
-    c, s = np.cos(psi), np.sin(psi)
-    r = np.empty_like(swing)
-    if long == "y":
-        r[:, 0] = swing[:, 0] * c - swing[:, 2] * s
-        r[:, 1] = swing[:, 1]
-        r[:, 2] = swing[:, 0] * s + swing[:, 2] * c
-    else:
-        r[:, 0] = swing[:, 0]
-        r[:, 1] = swing[:, 1] * c + swing[:, 2] * s
-        r[:, 2] = swing[:, 2] * c - swing[:, 1] * s
-    return r
-
-
-def _s_rot_z(q: np.ndarray) -> np.ndarray:
-    """Rotations about z by ``q`` rad, ``(3, 3) + q.shape``."""
-    c, s = np.cos(q), np.sin(q)
-    r = np.zeros((3, 3) + q.shape)
-    r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[2, 2] = c, -s, s, c, 1.0
-    return r
-
-
-def _s_z_twist(u: np.ndarray, long: str) -> np.ndarray:
-    """Twist angle that brings the local z axis onto ``u (3, ...)`` (swung frame)."""
-    if long == "y":
-        return np.arctan2(u[0], u[2])
-    return np.arctan2(-u[1], u[2])
-
-
 def mean_rotation(r: np.ndarray) -> np.ndarray:
     """Chordal mean of rotations ``(n, 3, 3)`` (NaN frames ignored), ``(3, 3)``."""
     ok = np.isfinite(r).all(axis=(1, 2))
@@ -188,29 +137,6 @@ def mean_rotation(r: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(m)
     d = np.sign(np.linalg.det(u @ vt))
     return u @ np.diag([1.0, 1.0, d]) @ vt
-
-
-def _cum_twist(delta: np.ndarray) -> np.ndarray:
-    """Cumulative twist along the last axis: NaN increments hold the angle (a gap is
-    crossed unchanged)."""
-    return np.cumsum(np.where(np.isfinite(delta), delta, 0.0), axis=-1)
-
-
-def _fill_from_reliable(psi: np.ndarray, reliable: np.ndarray, cum: np.ndarray) -> np.ndarray:
-    """Where not reliable, carry the nearest earlier reliable psi by the minimal rotation.
-
-    Before the first reliable frame the first one is carried backwards.
-    """
-    n = psi.shape[0]
-    idx = np.where(reliable, np.arange(n), -1)
-    last = np.maximum.accumulate(idx)
-    first = int(np.argmax(reliable)) if reliable.any() else -1
-    out = psi.copy()
-    if first < 0:
-        return np.full(n, np.nan)
-    src = np.where(last >= 0, last, first)
-    out = psi[src] + cum - cum[src]
-    return np.where(reliable, psi, out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -297,7 +223,7 @@ def _rule(spec: JointSpec, cs: CentreSet, structure: int, riding: dict[str, str]
           child_offsets: dict[str, dict[str, np.ndarray]] | None) -> tuple:
     """How a solved joint is solved: ``("pin",)`` or ``("ball", rule, data)`` where rule 1
     fits several child centres (data: their names), rule 2 follows a pin (data: that
-    pin's joint), rule 3 is the minimal rotation between frames (see :func:`_axial`)."""
+    pin's joint), rule 3 is the minimal rotation between frames (see :mod:`._kernels`)."""
     if spec.kind(structure) == "pin":
         return ("pin",)
     kids = [k for k in _children(spec.child) if k.child not in riding or k.kind38 == "fixed"]
@@ -314,40 +240,66 @@ def _rule(spec: JointSpec, cs: CentreSet, structure: int, riding: dict[str, str]
 
 
 class _Soa:
-    """Components-first copies of a centre set's arrays, made once each, on demand."""
+    """Components-first copies of a centre set's arrays, each made once, on demand: the
+    centres ``(3, centres, n)``, the segments' long axes ``(3, axes, n)`` and their
+    medio-lateral references ``(3, refs, n)``, with each one's row."""
 
     def __init__(self, cs: CentreSet):
         self.cs = cs
-        self._v: dict[tuple[str, str], np.ndarray] = {}
+        self._centres: np.ndarray | None = None
+        self._col: dict[str, int] = {}
+        self._long: np.ndarray | None = None
+        self.long_row: dict[str, int] = {}  # joint -> its child's long axis
+        self._right: np.ndarray | None = None
+        self.right_row: dict[str, int] = {}  # segment -> its medio-lateral reference
 
     def centre(self, name: str) -> np.ndarray:
-        key = ("c", name)
-        if key not in self._v:
-            if not self._v:  # the first call converts every centre in one copy
-                names = list(self.cs.centres)
-                block = soa.vectors(np.stack([self.cs.centres[k] for k in names]))
-                self._v.update({("c", k): block[:, i] for i, k in enumerate(names)})
-            if key not in self._v:
-                self._v[key] = soa.vectors(self.cs.centres[name])
-        return self._v[key]
+        if self._centres is None:  # every centre converted in one copy
+            names = list(self.cs.centres)
+            self._centres = soa.vectors(np.stack([self.cs.centres[k] for k in names]))
+            self._col = {k: i for i, k in enumerate(names)}
+        return self._centres[:, self._col[name]]
 
-    def long_dir(self, spec: JointSpec) -> np.ndarray:
-        """World direction of the child's long axis, components first ``(3, n)``: y from
-        the distal to the proximal centre (to the distal one for the trunk and head); the
-        foot's x along its heel-to-toe reference, else from the ankle to the toe."""
-        key = ("l", spec.name)
-        if key not in self._v:
+    @property
+    def long(self) -> np.ndarray:
+        """World direction of each child's long axis (unit; row: :attr:`long_row`): y
+        from the distal to the proximal centre (to the distal one for the trunk and
+        head); the foot's x along its heel-to-toe reference, else from the ankle to the
+        toe."""
+        if self._long is None:
             cs = self.cs
-            c = self.centre(spec.centre)
-            ref = cs.long_refs.get(spec.child) if spec.long == "x" else None
-            if ref is not None:
-                v = soa.unit(soa.vectors(ref))
-            else:
-                e = self.centre(spec.distal)
-                v = soa.unit(e - c) if spec.long == "x" or spec.y_toward == "distal" else (
-                    soa.unit(c - e))
-            self._v[key] = v
-        return self._v[key]
+            self.centre(next(iter(cs.centres)))
+            tail, head, names, refs = [], [], [], []
+            for spec in TOPOLOGY:
+                if spec.centre not in cs.centres:
+                    continue
+                if spec.long == "x" and spec.child in cs.long_refs:
+                    refs.append(spec)
+                elif spec.distal and spec.distal in cs.centres:
+                    c, e = self._col[spec.centre], self._col[spec.distal]
+                    toward = spec.long == "x" or spec.y_toward == "distal"
+                    tail.append(c if toward else e)
+                    head.append(e if toward else c)
+                    names.append(spec.name)
+            block = self._centres
+            diff = block[:, head] - block[:, tail]
+            if refs:
+                diff = np.concatenate([diff, soa.vectors(np.stack(
+                    [cs.long_refs[s.child] for s in refs]))], axis=1)
+            self._long = soa.unit(diff)
+            self.long_row = {k: i for i, k in enumerate(names + [s.name for s in refs])}
+        return self._long
+
+    @property
+    def right(self) -> np.ndarray:
+        """The segments' medio-lateral references (``cs.right_refs``, not normalised;
+        row: :attr:`right_row`)."""
+        if self._right is None:
+            segs = list(self.cs.right_refs)
+            self._right = (soa.vectors(np.stack([self.cs.right_refs[s] for s in segs]))
+                           if segs else np.zeros((3, 0, self.cs.n_frames)))
+            self.right_row = {s: i for i, s in enumerate(segs)}
+        return self._right
 
 
 def _needed(only: tuple[str, ...] | None) -> set[str] | None:
@@ -363,6 +315,11 @@ def _needed(only: tuple[str, ...] | None) -> set[str] | None:
     return needed
 
 
+#: Rows of the solver's arrays: segments (pelvis first) and joints, in the topology's order.
+_SEG_ROW = {"pelvis": 0, **{j.child: i + 1 for i, j in enumerate(TOPOLOGY)}}
+_JOINT_ROW = {j.name: i for i, j in enumerate(TOPOLOGY)}
+
+
 def _solve_frames(cs: CentreSet, structure: int, rest: dict[str, np.ndarray],
                   child_offsets: dict[str, dict[str, np.ndarray]] | None,
                   only: tuple[str, ...] | None = None) -> SegmentFrames:
@@ -370,9 +327,17 @@ def _solve_frames(cs: CentreSet, structure: int, rest: dict[str, np.ndarray],
     riding = supported(cs)
     needed = _needed(only)
     data = _Soa(cs)
-    rot: dict[str, np.ndarray] = {"pelvis": soa.matrices(cs.pelvis_rotation)}  # (3, 3, n)
+    # every segment's axes and joint's rotation, components first (see ._kernels)
+    rot = np.empty((3, 3, len(_SEG_ROW), n))
+    rot[:, :, 0] = soa.matrices(cs.pelvis_rotation)
+    rel = np.empty((3, 3, len(TOPOLOGY), n))
+    rests = np.empty((len(TOPOLOGY), 3, 3))
+    has_rest = np.zeros(len(TOPOLOGY), dtype=bool)
+    for name, r in rest.items():
+        if name in _JOINT_ROW:
+            rests[_JOINT_ROW[name]], has_rest[_JOINT_ROW[name]] = r, True
+    arrays = (rot, rel, rests, has_rest)
     org: dict[str, np.ndarray] = {"pelvis": cs.pelvis_origin}
-    rel: dict[str, np.ndarray] = {}
     pin: dict[str, np.ndarray] = {}
     axial: dict[str, str] = {}
     kinds: dict[str, str] = {}
@@ -384,39 +349,36 @@ def _solve_frames(cs: CentreSet, structure: int, rest: dict[str, np.ndarray],
             continue
         done.add(spec.name)
         if spec.child in riding:
-            r_rest = rest.get(spec.name)
-            a_p = rot[spec.parent]
             kinds[spec.name] = "fixed"
-            rot[spec.child] = a_p if r_rest is None else soa.matmul_const(a_p, r_rest)
+            _kernels.fixed_joint(rot, rests, has_rest, _SEG_ROW[spec.parent],
+                                 _SEG_ROW[spec.child], _JOINT_ROW[spec.name])
             org[spec.child] = (cs.centres[spec.centre] if spec.centre in cs.centres
                                else np.full((n, 3), np.nan))
-            rel[spec.name] = None  # identity, below
             continue
         group = [spec]
         mate = _MIRROR.get(spec.name)
         # Both sides at once when the left twin can be solved now by the same rule.
         if (mate is not None and mate.name not in done and mate.child not in riding
-                and mate.parent in rot and rules[mate.name][:2] == rules[spec.name][:2]
+                and mate.parent in org and rules[mate.name][:2] == rules[spec.name][:2]
                 and rules[spec.name][1:2] != (1,)):
             group.append(mate)
             done.add(mate.name)
-        _solve_group(group, data, structure, rules, rest, child_offsets,
-                     rot, org, rel, pin, axial, kinds)
+        _solve_group(group, data, structure, rules, child_offsets, arrays, org, pin,
+                     axial, kinds)
     # frames-first dictionaries in the topology's order, whichever order they were solved;
-    # every rotation converted in one copy (each entry a contiguous (n, 3, 3) block of it)
+    # the rotations converted in one copy each (each entry a contiguous (n, 3, 3) block)
     solved = [j for j in TOPOLOGY if j.name in kinds]
     segs = ("pelvis", *(j.child for j in solved))
-    moving = [j.name for j in solved if rel[j.name] is not None]
-    stacked = np.ascontiguousarray(np.moveaxis(
-        np.stack([rot[k] for k in segs] + [rel[k] for k in moving], axis=2), (0, 1), (-2, -1)))
-    rot_f = dict(zip(segs, stacked[:len(segs)], strict=True))
-    rel_f = dict(zip(moving, stacked[len(segs):], strict=True))
+    rot_f = np.moveaxis(rot, (0, 1), (-2, -1)).copy()
+    moving = [j.name for j in solved if kinds[j.name] != "fixed"]
+    rel_f = np.moveaxis(rel, (0, 1), (-2, -1)).copy() if moving else None
     eye = np.broadcast_to(np.eye(3), (n, 3, 3))
     return SegmentFrames(
         structure,
-        rot_f,
+        {k: rot_f[_SEG_ROW[k]] for k in segs},
         {k: org[k] for k in segs},
-        {j.name: rel_f[j.name] if j.name in rel_f else eye.copy() for j in solved},
+        {j.name: rel_f[_JOINT_ROW[j.name]] if kinds[j.name] != "fixed" else eye.copy()
+         for j in solved},
         {j.name: pin[j.name] for j in solved if j.name in pin},
         {j.name: axial[j.name] for j in solved if j.name in axial},
         {j.name: kinds[j.name] for j in solved},
@@ -424,134 +386,59 @@ def _solve_frames(cs: CentreSet, structure: int, rest: dict[str, np.ndarray],
     )
 
 
-def _solve_group(group, data, structure, rules, rest, child_offsets,
-                 rot, org, rel, pin, axial, kinds) -> None:
-    """Solve joints that share their rule (a joint and its left twin), stacked on axis
-    2 of the components-first arrays ``(3, 3, joints, n)``."""
+def _solve_group(group, data, structure, rules, child_offsets, arrays, org, pin, axial,
+                 kinds) -> None:
+    """Solve joints that share their rule (a joint and its left twin) in one compiled
+    call (see :mod:`._kernels`), into ``arrays`` (rot, rel, rests, has_rest)."""
     spec0 = group[0]
     kind = spec0.kind(structure)
-    ps = []
+    long_y = spec0.long == "y"
     for spec in group:
-        r_rest = rest.get(spec.name)
-        a_p = rot[spec.parent]
-        ps.append(a_p if r_rest is None else soa.matmul_const(a_p, r_rest))
         kinds[spec.name] = kind
         org[spec.child] = data.cs.centres[spec.centre]
-    p = np.stack(ps, axis=2)  # (3, 3, b, n)
-    world_long = np.stack([data.long_dir(spec) for spec in group], axis=1)  # (3, b, n)
-    d = soa.mat_t_vec(p, world_long)  # long axis in the joint's rest frame
+    long = data.long
+    parents = np.array([_SEG_ROW[s.parent] for s in group])
+    children = np.array([_SEG_ROW[s.child] for s in group])
+    joints = np.array([_JOINT_ROW[s.name] for s in group])
+    axes = np.array([data.long_row[s.name] for s in group])
+    rule = rules[spec0.name]
     if kind == "pin":
-        q = (np.arctan2(-d[0], d[1]) if spec0.long == "y" else np.arctan2(d[1], d[0]))
-        r = _s_rot_z(q)
+        q = _kernels.pin_joints(*arrays, long, parents, children, joints, axes, long_y)
         for b, spec in enumerate(group):
             pin[spec.name] = q[b]
             axial[spec.name] = "pin"
-    else:
-        swing = _s_swing(d, spec0.long)
-        psi, hows = _axial(group, data, rules, p, swing, d, world_long, child_offsets)
-        r = _s_apply_twist(swing, psi, spec0.long)
-        for spec, how in zip(group, hows, strict=True):
-            axial[spec.name] = how
-    child = soa.matmul(p, r)
-    for b, spec in enumerate(group):
-        rel[spec.name] = r[:, :, b]
-        rot[spec.child] = child[:, :, b]
-
-
-def _axial(
-    group: list[JointSpec],
-    data: _Soa,
-    rules: dict[str, tuple],
-    p: np.ndarray,
-    swing: np.ndarray,
-    d: np.ndarray,
-    world_long: np.ndarray,
-    child_offsets: dict[str, dict[str, np.ndarray]] | None,
-) -> tuple[np.ndarray, list[str]]:
-    """Twist about the long axis of spherical joints' children ``(b, n)``, and how each
-    was chosen; ``p``, ``swing`` ``(3, 3, b, n)``, ``d``, ``world_long`` ``(3, b, n)``."""
-    spec0 = group[0]
-    long = spec0.long
-    undefined = ~np.isfinite(d).all(axis=0)
-    rule = rules[spec0.name][1]
-    # 1. several child centres: least-squares fit of all of them (trunk).
-    if rule == 1:
-        names = rules[spec0.name][2]
-        offsets = child_offsets[spec0.child]
+    elif rule[1] == 1:
+        # 1. several child centres: least-squares fit of all of them (the trunk)
+        names = rule[2]
         origin = data.centre(spec0.centre)
-        # measured, in the swung frame: swing^T p^T (c - origin), every child at once
         rel_c = np.stack([data.centre(c) - origin for c in names], axis=1)  # (3, k, n)
-        v = soa.mat_t_vec(swing[:, :, 0, None], soa.mat_t_vec(p[:, :, 0, None], rel_c))
-        o = np.stack([offsets[c] for c in names])[:, :, None]  # (k, 3, 1)
-        # in the swung frame, rotate about the long axis only: 1-D least squares
-        if long == "y":
-            num = o[:, 2] * v[0] - o[:, 0] * v[2]
-            den = o[:, 0] * v[0] + o[:, 2] * v[2]
-        else:
-            num = o[:, 1] * v[2] - o[:, 2] * v[1]
-            den = o[:, 1] * v[1] + o[:, 2] * v[2]
-        psi = np.arctan2(np.nan_to_num(num).sum(axis=0), np.nan_to_num(den).sum(axis=0))
-        psi[undefined[0]] = np.nan
-        return psi[None], ["least-squares fit of its child centres " + ", ".join(names)]
-    # twist of the minimal rotation between consecutive frames, accumulated
-    delta = _s_twist_increments(swing, d, long)
-    cum = _cum_twist(np.concatenate([np.zeros(delta.shape[:-1] + (1,)), delta], axis=-1))
-    ps = soa.matmul(p, swing)
-    psi = np.empty(d.shape[1:])
-    hows: list[str | None] = [None] * len(group)
-    # 2. a pin follows: the pin axis at right angles to the plane of the limb vectors.
-    if rule == 2:
-        child_long = np.stack([data.long_dir(rules[spec.name][2]) for spec in group], axis=1)
-        cross = soa.cross(world_long, child_long)
-        sin_a = np.sqrt((cross * cross).sum(axis=0))
-        z_pin = cross / sin_a
-        # sign: keep the pin axis on the side of the zero-twist z (right), so that a
-        # hyperextended limb does not flip the segment
-        flip = soa.dot(z_pin, ps[:, 2]) < 0
-        z_pin = np.where(flip, -z_pin, z_pin)
-        psi_pin = _s_z_twist(soa.mat_t_vec(ps, z_pin), long)
-        reliable = (sin_a > np.sin(np.radians(PIN_PLANE_MIN_DEG))) & np.isfinite(psi_pin)
+        offsets = np.array([child_offsets[spec0.child][c] for c in names], dtype=float)
+        _kernels.trunk_joint(*arrays, long, parents[0], children[0], joints[0], axes[0],
+                             rel_c, offsets, long_y)
+        axial[spec0.name] = "least-squares fit of its child centres " + ", ".join(names)
+    else:
+        # 2. a pin follows: its axis at right angles to the plane of the limb vectors;
+        # 3. (or) the minimal rotation between frames, offset from the markers if any
+        pin_next = rule[1] == 2
+        nexts = [rules[s.name][2] for s in group] if pin_next else []
+        next_axes = np.array([data.long_row[k.name] for k in nexts] if pin_next else axes)
+        right = data.right
+        right_rows = np.array([data.right_row.get(s.child, -1) for s in group])
+        reliable, fitted = _kernels.ball_joints(
+            *arrays, long, right, parents, children, joints, axes, next_axes, right_rows,
+            long_y, pin_next, float(np.sin(np.radians(PIN_PLANE_MIN_DEG))))
         for b, spec in enumerate(group):
-            if not reliable[b].any():
-                continue  # the limb is straight throughout (a static trial): rule 3
-            psi[b] = _fill_from_reliable(psi_pin[b], reliable[b], cum[b])
-            frac = reliable[b].mean() if reliable.shape[1] else 0.0
-            k = rules[spec.name][2]
-            hows[b] = (f"pin {k.name} reaches {k.distal}: its axis normal to the plane of "
-                       f"the limb vectors in {100 * frac:.0f} % of frames, minimal rotation "
-                       "between")
-    # 3. minimal rotation relative to the previous frame, offset from markers if any.
-    left = [b for b in range(len(group)) if hows[b] is None]
-    fitted = [b for b in left if group[b].child in data.cs.right_refs]
-    psi0 = dict.fromkeys(left, 0.0)
-    if fitted:
-        # the medio-lateral markers' twist about the long axis, every such joint at once
-        right = np.stack([soa.vectors(data.cs.right_refs[group[b].child]) for b in fitted],
-                         axis=1)
-        wl = world_long[:, fitted]
-        rp = right - soa.dot(right, wl) * wl
-        psi_meas = _s_z_twist(soa.mat_t_vec(ps[:, :, fitted], soa.unit(rp)), long)
-        diff = psi_meas - cum[fitted]
-        sin_d, cos_d = np.sin(diff), np.cos(diff)
-        ok = np.isfinite(diff)
-        whole = ok.all(axis=1)
-        n_frames = diff.shape[1]
-        sin_m, cos_m = sin_d.sum(axis=1) / n_frames, cos_d.sum(axis=1) / n_frames
-        for j, b in enumerate(fitted):
-            if whole[j]:
-                psi0[b] = float(np.arctan2(sin_m[j], cos_m[j]))
-            elif ok[j].any():
-                psi0[b] = float(np.arctan2(sin_d[j][ok[j]].mean(), cos_d[j][ok[j]].mean()))
-            else:
-                continue
-            hows[b] = ("minimal rotation relative to the previous frame, offset fitted to "
+            if reliable[b]:
+                k = nexts[b]
+                how = (f"pin {k.name} reaches {k.distal}: its axis normal to the plane of "
+                       f"the limb vectors in {100 * reliable[b]:.0f} % of frames, minimal "
+                       "rotation between")
+            elif fitted[b]:
+                how = ("minimal rotation relative to the previous frame, offset fitted to "
                        "the medio-lateral markers")
-    for b in left:
-        psi[b] = psi0[b] + cum[b]
-        if hows[b] is None:
-            hows[b] = "minimal rotation relative to the previous frame, zero initial twist"
-    psi[undefined] = np.nan
-    return psi, hows
+            else:
+                how = "minimal rotation relative to the previous frame, zero initial twist"
+            axial[spec.name] = how
 
 
 def rest_posture(static_frames: SegmentFrames) -> dict[str, np.ndarray]:
@@ -792,18 +679,18 @@ def joint_variables(skel: Skeleton, frames: SegmentFrames, cs: CentreSet) -> np.
     n = cs.n_frames
     q = np.full((n, skel.n_dof), np.nan)
     col = {c: i for i, c in enumerate(skel.coordinates)}
-    root = euler_zxy(_mt(OPENSIM_GROUND)[None] @ cs.pelvis_rotation)
-    q[:, col["root.rz"]], q[:, col["root.rx"]], q[:, col["root.ry"]] = root.T
-    q[:, col["root.tx"]], q[:, col["root.ty"]], q[:, col["root.tz"]] = cs.pelvis_origin.T
+    q[:, [col["root.tx"], col["root.ty"], col["root.tz"]]] = cs.pelvis_origin
+    pins = [j for j in skel.joints[1:] if j.kind == "pin"]
+    if pins:
+        q[:, [col[j.coordinates[0]] for j in pins]] = np.stack(
+            [frames.pin[j.name] for j in pins], axis=1)
+    # the root's and every spherical joint's Z-X-Y angles in one pass
     balls = [j for j in skel.joints[1:] if j.kind == "ball"]
-    for j in skel.joints[1:]:
-        if j.kind == "pin":
-            q[:, col[j.coordinates[0]]] = frames.pin[j.name]
-    if balls:
-        # every spherical joint's Z-X-Y angles in one pass
-        e = euler_zxy(np.stack([frames.relative[j.name] for j in balls]))
-        for k, j in enumerate(balls):
-            q[:, [col[c] for c in j.coordinates[:3]]] = e[k]
+    root = _mt(OPENSIM_GROUND)[None] @ cs.pelvis_rotation
+    e = euler_zxy(np.stack([root] + [frames.relative[j.name] for j in balls], axis=1))
+    cols = [col[c] for c in ("root.rz", "root.rx", "root.ry")] + [
+        col[c] for j in balls for c in j.coordinates[:3]]
+    q[:, cols] = e.reshape(n, -1)
     return q
 
 
@@ -812,23 +699,23 @@ def opensim_coordinates(skel: Skeleton, q: np.ndarray, frames: SegmentFrames
     """OpenSim-named coordinates (degrees; pelvis_t* in m, OpenSim ground axes)."""
     col = {c: i for i, c in enumerate(skel.coordinates)}
     out: dict[str, np.ndarray] = {}
-    deg = np.degrees
-    out["pelvis_tilt"] = deg(q[:, col["root.rz"]])
-    out["pelvis_list"] = deg(q[:, col["root.rx"]])
-    out["pelvis_rotation"] = deg(q[:, col["root.ry"]])
+    deg = np.degrees(np.ascontiguousarray(q.T))  # one row per coordinate
+    out["pelvis_tilt"] = deg[col["root.rz"]]
+    out["pelvis_list"] = deg[col["root.rx"]]
+    out["pelvis_rotation"] = deg[col["root.ry"]]
     tr = q[:, [col["root.tx"], col["root.ty"], col["root.tz"]]] @ OPENSIM_GROUND
     out["pelvis_tx"], out["pelvis_ty"], out["pelvis_tz"] = tr.T
     for j in skel.joints[1:]:
         spec = j.spec
         if spec is None or not spec.coordinates:
             continue
-        sign = -1.0 if spec.side < 0 else 1.0
         if j.kind == "pin":
-            out[spec.coordinates[0]] = deg(q[:, col[j.coordinates[0]]])
+            out[spec.coordinates[0]] = deg[col[j.coordinates[0]]]
         elif j.kind == "ball":
-            out[spec.coordinates[0]] = deg(q[:, col[j.coordinates[0]]])
-            out[spec.coordinates[1]] = sign * deg(q[:, col[j.coordinates[1]]])
-            out[spec.coordinates[2]] = sign * deg(q[:, col[j.coordinates[2]]])
+            # left adduction and rotation mirrored
+            out[spec.coordinates[0]] = deg[col[j.coordinates[0]]]
+            for name, c in zip(spec.coordinates[1:3], j.coordinates[1:3], strict=True):
+                out[name] = -deg[col[c]] if spec.side < 0 else deg[col[c]]
         else:
             # a riding joint keeps its rest posture: its angles are zero
             count = {"ball": 3, "pin": 1}.get(spec.kind(skel.structure), 0)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitlab.capture.model import Markers
+from gaitlab.model import _fit_kernels
 from gaitlab.model import _soa as soa
 from gaitlab.model.markersets import CentreDef, MarkerSet
 
@@ -43,7 +44,10 @@ _MARKER_RADIUS_M = 0.007
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
+    """``v / |v|`` of ``(..., 3)`` vectors (the sum written out: numpy's reduction over a
+    length-3 axis sums in the same order, in several times the time)."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return v / np.sqrt(x * x + y * y + z * z)[..., None]
 
 
 def _mean_of(points: list[np.ndarray]) -> np.ndarray:
@@ -55,8 +59,13 @@ def _mean_of(points: list[np.ndarray]) -> np.ndarray:
 
 
 def _nanmedian(x: np.ndarray) -> float:
-    """``np.nanmedian`` of ``x``; the plain median (same value, faster) when x has no NaN."""
-    return float(np.median(x) if np.isfinite(x).all() else np.nanmedian(x))
+    """``np.nanmedian`` of 1-D ``x``; when x has no NaN, the middle of its sorted values
+    (the same value as ``np.median``, which takes several times as long)."""
+    if x.size == 0 or not np.isfinite(x).all():
+        return float(np.nanmedian(x))
+    s = np.sort(x)
+    h = s.size // 2
+    return float(s[h] if s.size % 2 else (s[h - 1] + s[h]) / 2.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,117 +121,8 @@ class CentreSet:
 
 
 # --------------------------------------------------------------------------- rigid fits
-# The fits run components first (entries as contiguous arrays over the frames, see
-# gaitlab.model._soa): a few hundred element-wise numpy calls for all the clusters and
-# frames at once, each streaming memory.
-def _det3(a: np.ndarray) -> np.ndarray:
-    """Determinants of ``(3, 3, ...)`` matrices (components first), element-wise."""
-    return (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
-            - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
-            + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
-
-
-def _minors2(a) -> dict[str, np.ndarray]:
-    """The 2 x 2 minors of ``(4, 4, ...)`` matrices from rows (0, 1) (``s01``...) and
-    rows (2, 3) (``t01``...), keyed by their column pair."""
-    out = {}
-    for key, (r0, r1) in (("s", (0, 1)), ("t", (2, 3))):
-        for c0, c1 in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
-            out[f"{key}{c0}{c1}"] = a[r0][c0] * a[r1][c1] - a[r0][c1] * a[r1][c0]
-    return out
-
-
-def _det4(k) -> np.ndarray:
-    """Determinants of ``(4, 4, ...)`` matrices (Laplace expansion along rows 0 and 1)."""
-    m = _minors2(k)
-    return (m["s01"] * m["t23"] - m["s02"] * m["t13"] + m["s03"] * m["t12"]
-            + m["s12"] * m["t03"] - m["s13"] * m["t02"] + m["s23"] * m["t01"])
-
-
-def _cofactors(a) -> np.ndarray:
-    """Cofactors ``C[i, j]`` (row i and column j removed) of ``(4, 4, ...)`` matrices,
-    ``(4, 4, ...)``: each 3 x 3 minor expanded along its one row outside the row pair
-    whose 2 x 2 minors are shared."""
-    m = _minors2(a)
-    out = np.empty((4, 4) + np.shape(a[0][0]))
-    for i in range(4):
-        r = (1, 0, 3, 2)[i]  # the row of the minor outside its pair of rows
-        key = "t" if i < 2 else "s"
-        for j in range(4):
-            c0, c1, c2 = (c for c in range(4) if c != j)
-            det = (a[r][c0] * m[f"{key}{c1}{c2}"] - a[r][c1] * m[f"{key}{c0}{c2}"]
-                   + a[r][c2] * m[f"{key}{c0}{c1}"])
-            out[i, j] = det if (i + j) % 2 == 0 else -det
-    return out
-
-
-# Horn's 4 x 4 matrix K as a linear map of M's nine entries: K (16, n) = _K_MAP @ M (9, n)
-# (one matrix product for every frame instead of sixteen element-wise sums).
-_K_MAP = np.zeros((16, 9))
-for _i, _j, _terms in (
-    (0, 0, ((0, 1), (4, 1), (8, 1))),
-    (0, 1, ((5, 1), (7, -1))), (0, 2, ((6, 1), (2, -1))), (0, 3, ((1, 1), (3, -1))),
-    (1, 1, ((0, 1), (4, -1), (8, -1))), (1, 2, ((1, 1), (3, 1))), (1, 3, ((6, 1), (2, 1))),
-    (2, 2, ((0, -1), (4, 1), (8, -1))), (2, 3, ((5, 1), (7, 1))),
-    (3, 3, ((0, -1), (4, -1), (8, 1))),
-):
-    for _e, _sign in _terms:
-        _K_MAP[4 * _i + _j, _e] = _K_MAP[4 * _j + _i, _e] = _sign
-
-# R's nine entries as linear combinations of the sixteen products q_a q_b (w, x, y, z).
-_Q_TO_R = np.zeros((9, 16))
-for _e, _terms in enumerate((
-    ((0, 0, 1), (1, 1, 1), (2, 2, -1), (3, 3, -1)), ((1, 2, 2), (0, 3, -2)),
-    ((1, 3, 2), (0, 2, 2)), ((1, 2, 2), (0, 3, 2)),
-    ((0, 0, 1), (1, 1, -1), (2, 2, 1), (3, 3, -1)), ((2, 3, 2), (0, 1, -2)),
-    ((1, 3, 2), (0, 2, -2)), ((2, 3, 2), (0, 1, 2)),
-    ((0, 0, 1), (1, 1, -1), (2, 2, -1), (3, 3, 1)),
-)):
-    for _a, _b, _c in _terms:
-        _Q_TO_R[_e, 4 * _a + _b] = _c
-
-
-def _horn_soa(m: np.ndarray, upper: np.ndarray | None = None) -> np.ndarray:
-    """Rotations ``(3, 3, n)`` maximising ``trace(R^T M)`` for ``M (3, 3, n)`` (components
-    first), ``M = sum a b^T`` over a cluster's markers (a -> b).
-
-    Horn's (1987) quaternion solution with the largest eigenvalue of his 4 x 4 matrix found
-    by Newton's method on its characteristic polynomial (Theobald 2005, "QCP"), all
-    element-wise over frames, so no per-frame LAPACK call; exact for rank-2 M (three
-    markers) as well.  ``upper`` ``(n,)``: an upper bound of that eigenvalue (QCP's
-    ``(|a|^2 + |b|^2) / 2``), a closer start for Newton's method.
-    """
-    n = m.shape[2]
-    k = soa.times_columns(_K_MAP, m.reshape(9, n)).reshape(4, 4, n)
-    # characteristic polynomial l^4 + c2 l^2 + c1 l + c0 (trace(K) = 0)
-    c2 = -2.0 * (m * m).sum(axis=(0, 1))
-    c1 = -8.0 * _det3(m)
-    c0 = _det4(k)
-    c2x2 = 2.0 * c2
-    # start above the largest root: lambda_max = s1 + s2 +- s3 <= sqrt(3) |M|_F
-    lam = np.sqrt(np.maximum(-c2 / 2.0, 0.0)) * np.sqrt(3.0) + 1e-30
-    if upper is not None:
-        lam = np.minimum(lam, upper + 1e-30)
-    for it in range(60):
-        lam2 = lam * lam
-        f = ((lam2 + c2) * lam + c1) * lam + c0
-        df = (4.0 * lam2 + c2x2) * lam + c1
-        step = np.divide(f, df, out=np.zeros_like(f), where=df != 0.0)
-        lam = lam - step
-        # from above, Newton converges monotonically in a handful of steps
-        if it >= 1 and np.all(np.abs(step) <= 1e-11 * np.maximum(np.abs(lam), 1e-30)):
-            break
-    a = k.copy()
-    for i in range(4):
-        a[i, i] -= lam
-    # null vector of K - lam I: the largest of the four rows of its cofactor matrix
-    cands = _cofactors(a)
-    best = np.argmax((cands * cands).sum(axis=1), axis=0)
-    q = np.take_along_axis(cands, best[None, None, :], axis=0)[0]
-    q = q / np.sqrt((q * q).sum(axis=0))
-    # R from the products of the quaternion's components (w, x, y, z)
-    qq = (q[:, None] * q[None, :]).reshape(16, n)
-    return soa.times_columns(_Q_TO_R, qq).reshape(3, 3, n)
+# Components first (``(3, markers, frames)``, see gaitlab.model._soa), the fit itself
+# compiled (gaitlab.model._fit_kernels).
 
 
 def rigid_fit(local: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -263,54 +163,47 @@ def rigid_fit_many(pairs: list[tuple[np.ndarray, np.ndarray]]
     return out
 
 
-#: Frames solved per block by the rigid fit: its temporaries stay in the processor's cache.
+def _fit_and_carry(jobs: list[tuple[np.ndarray, list[np.ndarray], np.ndarray]]
+                   ) -> list[np.ndarray]:
+    """Landmarks carried by clusters: for each ``(local (m, 3), observed [m x (n, 3)],
+    carried (w, 3))``, the rigid fit of the cluster (one solve for every cluster, as
+    :func:`rigid_fit_many`) applied to its carried points, ``(w, n, 3)``."""
+    if not jobs:
+        return []
+    width = max(loc.shape[0] for loc, _, _ in jobs)
+    total = sum(obs[0].shape[0] for _, obs, _ in jobs)
+    loc_all = np.zeros((3, width, total))
+    obs_all = np.full((3, width, total), np.nan)
+    i = 0
+    for loc, obs, _ in jobs:
+        n = obs[0].shape[0]
+        loc_all[:, :loc.shape[0], i:i + n] = loc.T[:, :, None]
+        for j, o in enumerate(obs):
+            obs_all[:, j, i:i + n] = o.T
+        i += n
+    r, t = _rigid_fit_soa(loc_all, obs_all)
+    out, i = [], 0
+    for _, obs, pts in jobs:
+        n = obs[0].shape[0]
+        out.append(_fit_kernels.carry(r, t, i, n, np.ascontiguousarray(pts, dtype=float)))
+        i += n
+    return out
+
+
+#: Frames solved per block by the rigid fit (Newton's iterations are shared in a block).
 _FIT_BLOCK = 2048
 
 
 def _rigid_fit_soa(local: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`rigid_fit` components first: ``local``, ``observed`` ``(3, m, n)``; returns
     ``R (3, 3, n)``, ``t (3, n)``."""
+    local = np.ascontiguousarray(local, dtype=float)
+    observed = np.ascontiguousarray(observed, dtype=float)
     n = observed.shape[2]
-    if n <= _FIT_BLOCK:
-        return _rigid_fit_block(local, observed)
     r = np.empty((3, 3, n))
     t = np.empty((3, n))
     for i in range(0, n, _FIT_BLOCK):
-        sl = slice(i, i + _FIT_BLOCK)
-        r[:, :, sl], t[:, sl] = _rigid_fit_block(local[:, :, sl], observed[:, :, sl])
-    return r, t
-
-
-def _rigid_fit_block(local: np.ndarray, observed: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    w = np.isfinite(observed).all(axis=0).astype(float)  # (m, n)
-    cnt = w.sum(axis=0)
-    obs = np.where(w > 0, observed, 0.0)
-    c_obs = obs.sum(axis=1) / cnt
-    c_loc = (w * local).sum(axis=1) / cnt
-    lo = local - c_loc[:, None, :]
-    wlo = w * lo
-    ob = obs - c_obs[:, None, :]
-    h = (wlo[:, None] * ob[None, :]).sum(axis=2)  # sum over markers of w a b^T
-    ok = (cnt >= 3) & np.isfinite(h).all(axis=(0, 1))
-    # Collinear markers leave the rotation about their line free: reject them.
-    spread = (wlo[:, None] * lo[None, :]).sum(axis=2)
-    tr = spread[0, 0] + spread[1, 1] + spread[2, 2]
-    pairs = 0.5 * (tr * tr - (spread * spread).sum(axis=(0, 1)))  # ~ l_max * l_mid
-    ok &= pairs > 1e-6 * tr * tr
-    # sum of w (|a|^2 + |b|^2) / 2 bounds the largest eigenvalue from above (QCP's start)
-    upper = 0.5 * (tr + (w * ob * ob).sum(axis=(0, 1)))
-    n = observed.shape[2]
-    if ok.all():
-        r = _horn_soa(h, upper)
-        return r, c_obs - soa.matvec(r, c_loc)
-    r = np.full((3, 3, n), np.nan)
-    t = np.full((3, n), np.nan)
-    if ok.any():
-        idx = np.flatnonzero(ok)
-        rr = _horn_soa(h[:, :, idx], upper[idx])
-        r[:, :, idx] = rr
-        t[:, idx] = c_obs[:, idx] - soa.matvec(rr, c_loc[:, idx])
+        _fit_kernels.rigid_fit_block(local, observed, i, min(i + _FIT_BLOCK, n), r, t)
     return r, t
 
 
@@ -346,7 +239,10 @@ def pelvis_frame(
     origin = 0.5 * (right_asis + left_asis)
     fwd = origin - posterior
     x = _unit(fwd - np.sum(fwd * z, axis=-1, keepdims=True) * z)
-    y = np.cross(z, x)
+    y = np.empty_like(z)  # z x x (np.cross takes several times as long on (n, 3))
+    y[:, 0] = z[:, 1] * x[:, 2] - z[:, 2] * x[:, 1]
+    y[:, 1] = z[:, 2] * x[:, 0] - z[:, 0] * x[:, 2]
+    y[:, 2] = z[:, 0] * x[:, 1] - z[:, 1] * x[:, 0]
     return np.stack([x, y, z], axis=-1), origin
 
 
@@ -360,9 +256,12 @@ class _Builder:
         self.bound = ms.bind(markers.labels)
         # every bound landmark in one gather (a copy), then one (n, 3) view each
         keys = list(self.bound)
-        cols = [markers.index(self.bound[k]) for k in keys]
-        block = np.ascontiguousarray(np.moveaxis(markers.positions[:, cols, :], 1, 0))
-        seen = np.isfinite(block).all(axis=2).any(axis=1)
+        labels = markers.labels
+        first = dict(zip(reversed(labels), range(len(labels) - 1, -1, -1), strict=True))
+        cols = [first[self.bound[k]] for k in keys]  # markers.index: a repeated label's first
+        block = np.take(markers.positions.transpose(1, 0, 2), cols, axis=0)  # (k, n, 3)
+        # seen: all three coordinates finite (their sum) in some frame
+        seen = np.isfinite(block[..., 0] + block[..., 1] + block[..., 2]).any(axis=1)
         self.lm: dict[str, np.ndarray] = {k: block[j] for j, k in enumerate(keys) if seen[j]}
         self.centres: dict[str, np.ndarray] = {}
         self.methods: dict[str, str] = {}
@@ -370,6 +269,7 @@ class _Builder:
         self.calibrated: dict[str, str] = {}
         self.clusters: dict[str, tuple[tuple[str, ...], np.ndarray, dict[str, np.ndarray]]] = {}
         self.notes: list[str] = []
+        self.widths: dict[tuple[str, str], float] = {}
 
     # points: landmarks or centres
     def point(self, name: str) -> np.ndarray | None:
@@ -411,15 +311,15 @@ class _Builder:
             return
         # The clusters' fits are solved together (one vectorised solve); a cluster that
         # uses a landmark rebuilt by an earlier one waits for that landmark.
-        pending: list[tuple[str, np.ndarray, np.ndarray, list[str], dict]] = []
+        pending: list[tuple[str, np.ndarray, list[np.ndarray], list[str], dict]] = []
         rebuilt: set[str] = set()
 
         def flush() -> None:
-            fits = rigid_fit_many([(loc, obs) for _, loc, obs, _, _ in pending])
-            for (seg_name, _, _, wanted, carried), (rm, tm) in zip(pending, fits,
-                                                                  strict=True):
-                for c in wanted:
-                    self.lm[c] = tm + np.einsum("nij,j->ni", rm, carried[c])
+            rebuilt_lm = _fit_and_carry([(loc, obs, np.array([carried[c] for c in wanted]))
+                                         for _, loc, obs, wanted, carried in pending])
+            for (seg_name, _, _, wanted, _), block in zip(pending, rebuilt_lm, strict=True):
+                for i, c in enumerate(wanted):
+                    self.lm[c] = block[i]
                     self.calibrated[c] = seg_name
             pending.clear()
             rebuilt.clear()
@@ -439,7 +339,7 @@ class _Builder:
                     f"{', '.join(w for w in wanted if not w.endswith('_FLAT'))}: not "
                     f"rebuilt, the {seg.name} cluster has fewer than three markers seen")
                 continue
-            obs = np.stack([self.lm[names[k]] for k in use], axis=1)
+            obs = [self.lm[names[k]] for k in use]
             pending.append((seg.name, local[use], obs, wanted, carried))
             rebuilt.update(wanted)
         flush()
@@ -601,7 +501,10 @@ class _Builder:
                 below = self.pelvis_o if not self.pelvis_missing else None
             if below is None:
                 return None, [toward], ""
-            width = _nanmedian(np.linalg.norm(a - b, axis=-1))
+            pair_key = (p["pair"][0], p["pair"][1])
+            width = self.widths.get(pair_key)
+            if width is None:  # both shoulders measure the same pair
+                width = self.widths[pair_key] = _nanmedian(np.linalg.norm(a - b, axis=-1))
             down = _unit(below - mid)
             return self.point(p["landmark"]) + 0.17 * width * down, [], (
                 f"Rab et al. (2002): 17 % of the acromion distance ({width * 100:.1f} cm) "
@@ -783,8 +686,8 @@ def _foot_pitch(b: _Builder, long: dict[str, np.ndarray], start: dict[str, np.nd
             vec = b.centres[f"toe_{side}"] - origin
         else:
             continue
-        ang = _pitch(vec)
         if static:
+            ang = _pitch(vec)
             sd = b.ms.segments.get(seg)
             if sd is not None and sd.long is not None and not b.lacking(sd.long):
                 raw[seg] = float(np.nanmedian(_pitch(b.point(sd.long[1]) - b.point(sd.long[0]))))
@@ -806,7 +709,7 @@ def _foot_pitch(b: _Builder, long: dict[str, np.ndarray], start: dict[str, np.nd
         flat = ok & (z0 < np.nanpercentile(z0, 5) + FOOT_FLAT_TOLERANCE_M) & (
             z1 < np.nanpercentile(z1, 5) + FOOT_FLAT_TOLERANCE_M)
         if flat.sum() >= 3:
-            beta = float(np.median(ang[flat]))
+            beta = float(np.median(_pitch(vec)[flat]))
             pitch[seg] = (beta, f"foot flat in {int(flat.sum())} stance frames")
     for seg, (beta, how) in pitch.items():
         if abs(beta) > 1e-9:

@@ -140,6 +140,20 @@ class MarkerSet:
 
     def bind(self, labels: tuple[str, ...] | list[str]) -> dict[str, str]:
         """Landmark -> the capture label that carries it, for every landmark found."""
+        # every trial of a session has the same labels: each set of labels is bound once
+        key = tuple(labels)
+        bound = self._bound.get(key)
+        if bound is None:
+            if len(self._bound) >= 64:
+                self._bound.clear()
+            bound = self._bound[key] = self._bind(key)
+        return dict(bound)
+
+    @functools.cached_property
+    def _bound(self) -> dict[tuple[str, ...], dict[str, str]]:
+        return {}
+
+    def _bind(self, labels: tuple[str, ...]) -> dict[str, str]:
         lower = {lab.lower(): lab for lab in labels}
         bound: dict[str, str] = {}
         for landmark, aliases in self.landmarks.items():
