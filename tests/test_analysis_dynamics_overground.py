@@ -13,15 +13,44 @@ newwalk    1.39 (0.907) L  1.86 (0.814) R
 Eb015pi    1.32 (0.960) R  0.60 (0.988) R
 =========  ==============  ==============
 
-Short of the target but for Eb015pi's second plate.  What limits it: at 50-60 Hz a
-double support lasts 4-6 frames, so a few ms of timing in the detected contacts moves a
-tenth of the weight between the feet; the kinematics filtered at 6 Hz spread each heel
-strike's deceleration over ~0.1 s around it (newwalk's estimated total force rises
-before the contralateral strike); gait-raw's upper body rides on its pelvis (no trunk
-markers), so the pelvis' tilt and list swing the trunk, head and arms (half the body
-mass) -- its medio-lateral estimate does not even correlate with the plates; and
-Eb015pi's pathological gait has a 0.8 s double support over which the load is not
-handed over linearly.  In single support alone the estimate is within 0.6-1.2 N/kg.
+Short of the target but for Eb015pi's second plate.  Where the error comes from
+(vertical RMSE N/kg over each plate's stretch; single support "SS" / double support
+"DS"):
+
+=========  ===================  ===================
+capture    plate 1 SS / DS      plate 2 SS / DS
+=========  ===================  ===================
+gait-raw   0.58 / 0.91 (57 %)   0.78 / 1.81 (77 %)
+newwalk    0.78 / 2.16 (78 %)   1.20 / 2.86 (71 %)
+Eb015pi    0.15 / 1.66 (100 %)  0.14 / 0.70 (98 %)
+=========  ===================  ===================
+
+(in brackets: the double support's share of the squared error).  The whole-body force
+itself limits gait-raw and newwalk: over the frames of each stretch where no other foot
+touches the ground off the plates, the estimated total vertical force is 0.73/0.88
+(gait-raw) and 1.13/1.42 (newwalk) N/kg from the plates' total (in single support alone
+0.67 and 1.03 N/kg, r 0.90 and 0.77; Eb015pi 0.15), so the split alone cannot bring
+these plates to 0.6 N/kg.  It is not the filtering: the marker and
+acceleration cutoff at 8-12 Hz instead of 6 Hz, or no filter, leaves newwalk within
+0.1 N/kg and makes gait-raw worse (0.89-1.21 / 1.50-1.76); low-passing the plates at the
+kinematics' 6 Hz changes every plate by < 0.1 N/kg.  newwalk's markers carry no power
+the 6 Hz filter would remove (the file's trajectories are already smooth: its sacral
+marker's raw and filtered accelerations agree to 0.01 m/s^2), so the plates' dip before
+each heel strike and the load-acceptance peak after it (6.9 then 13.8 N/kg within
+33 ms) are simply not in its kinematics.  Not the riding upper body either (gait-raw's
+trunk, head and arms moved with the pelvis' centre of mass instead: 0.76 N/kg as
+before), nor a time offset between markers and plates (the best shift is 0 to 0.5
+frame), nor the contact timing (plate-timed strikes 4-7 ms late, offs 10-19 ms early).
+In double support the plates' leading foot takes the load faster than a linear share
+(Eb015pi's 0.8 s double support: ~1 - (1 - tau)^2; gait-raw and newwalk a trailing share
+near 0.5 one frame after the strike), while subject01_walk1's plates follow the linear
+share: a trailing share (1 - tau)^1.3 gives gait-raw 0.62/1.01, newwalk 1.19/1.64,
+Eb015pi 0.93/0.58 but subject01_walk1 0.47/0.39 N/kg (target 0.35), (1 - tau)^2 worse
+still; a "lever rule" share by the centre of mass between the support points, the
+trailing foot's force decaying from its value at the strike, the cubic and exponential
+transfer functions, other contact thresholds (an earlier strike at speed_on_fraction
+0.25: gait-raw 0.55/0.95 but subject01_walk1 0.43) do not meet the target on every
+capture with one setting either.
 The moment-based splits do better on some of these plates (constrained: gait-raw's
 right 0.77 N/kg; method: newwalk 0.78/1.21) and worse on others (constrained: 3.7 on
 Eb015pi's first); see :data:`gaitlab.dynamics.DEFAULT_DISTRIBUTION`.

@@ -10,6 +10,7 @@ OpenSim's InverseDynamicsTool (opensim_inverse_dynamics.sto, 0.4-1.6 s).
 from __future__ import annotations
 
 import json
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from gaitlab.evaluation.comparisons import compare_moments
 from gaitlab.io import read_capture
 from gaitlab.io.mot_reader import read_grf_file, read_opensim_motion
 from gaitlab.jobs import run_job
+from gaitlab.model.joint_centres import pelvis_frame
 
 MASS = 72.6
 FLEXION = [f"{c}_{s}_moment" for c in ("hip_flexion", "knee_angle", "ankle_angle")
@@ -244,11 +246,30 @@ def test_joint_moments_against_opensim(walk1, opensim_id):
     """Targets RMSE <= 0.15 N·m/kg, r >= 0.9 for hip, knee and ankle flexion.
 
     Reached: ankle 0.027/0.043 (r 0.999/0.998), right knee 0.097 (r 0.986) -- on target;
-    hip 0.199/0.206 (r 0.85), left knee 0.220 (r 0.89) -- not.  Why (see the next test
-    and the report): the hip centre of OpenSim's scaled generic model lies ~4 cm behind
-    the Harrington et al. (2007) regression gaitlab uses, and OpenSim's knee is a
-    moving-centre joint (its tibia translates with the knee angle: the force along that
-    translation adds up to ~10 N·m to its knee_angle_moment).
+    hip 0.199/0.206 (r 0.85), left knee 0.220 (r 0.89) -- not.  Why (measured against
+    OpenSim 4.6 on the same model, IK and GRF files; OpenSim is not a dependency):
+
+    * hip: not the projection -- gaitlab's hip_flexion axis is the pelvis z axis, within
+      2.8 degrees of the model's, and projecting gaitlab's hip torques on the model's
+      axis changes the RMSE by < 0.015.  It is the hip centre: Harrington et al. (2007)
+      from the ASIS and sacrum markers puts it 35-39 mm in front of, 11-16 mm above and
+      8 mm lateral to the scaled generic model's own centre relative to the same
+      markers (30-33 mm in front of it in the lab, after OpenSim's IK pose).  Taken
+      about the model's centre, gaitlab's torques give 0.090/0.100 (r 0.965/0.952); with
+      the model's centre in the analysis, see the next test.
+    * knee: OpenSim's knee is a moving-centre joint (the tibia translates 1.3 cm per
+      radian of knee angle, adding F . dp/dq to knee_angle_moment) and its axis is the
+      femur's z axis, 3 (right) and 5.5 (left) degrees from gaitlab's marker-defined
+      axes; with the model's axis, centre and coupling applied to gaitlab's knee loads,
+      0.035 right, 0.121 left.  The left-only rest is the reference file: OpenSim 4.6's
+      InverseDynamicsTool re-run on the shipped model, IK, GRF and ExternalLoads (6 Hz,
+      muscles excluded) reproduces opensim_inverse_dynamics.sto within 0.2-2 N·m RMS
+      for the other hip, knee, ankle and lumbar moments but differs by 8.6 N·m RMS
+      (mean 6 N·m) on knee_angle_l_moment; in stance, about the model's own knee centre
+      and axis (with its coupling), the file's left knee moment lies 12 N·m from the
+      quasi-static moment of the measured left reaction (3 N·m on the right).  Against
+      that re-run gaitlab's left knee is 0.118 (r 0.962), on target.  gaitlab's own
+      knees are symmetric (see :func:`test_knee_moments_are_the_measured_reactions_in_stance`).
     """
     cmp_ = _against_opensim(walk1[0], opensim_id)
     d = cmp_.to_dict()["coordinates"]
@@ -265,33 +286,93 @@ def test_joint_moments_against_opensim(walk1, opensim_id):
         assert v["rms_p"] is not None and v["derivative_difference"] is not None
 
 
+def _model_hip_offsets(osim: Path) -> dict[str, list[float]]:
+    """The scaled OpenSim model's hip centres in its own ASIS/sacrum markers' pelvis frame,
+    as fractions of its ASIS width (the ``pelvis_offset`` centre method's unit).
+
+    Read from the .osim XML: the hip joints' pelvis offset frames and the pelvis markers'
+    locations, all in the pelvis body frame.  No value is tuned to the reference moments.
+    """
+    root = ET.parse(osim).getroot()
+
+    def vec(text):
+        return np.array([float(v) for v in text.split()])
+
+    markers = {m.get("name"): vec(m.find("location").text) for m in root.iter("Marker")
+               if m.find("socket_parent_frame").text.endswith("pelvis")}
+    rot, origin = pelvis_frame(markers["R.ASIS"][None], markers["L.ASIS"][None],
+                               markers["V.Sacral"][None])
+    width = float(np.linalg.norm(markers["R.ASIS"] - markers["L.ASIS"]))
+    out = {}
+    for joint in root.iter("CustomJoint"):
+        if joint.get("name") in ("hip_r", "hip_l"):
+            for frame in joint.iter("PhysicalOffsetFrame"):
+                if frame.find("socket_parent").text.endswith("/pelvis"):
+                    local = rot[0].T @ (vec(frame.find("translation").text) - origin[0])
+                    out[joint.get("name")[-1]] = list(local / width)
+    return out
+
+
 def test_hip_moment_difference_is_the_hip_centre(shared_data, tmp_path, walk1, opensim_id):
-    """With the hip centres moved 2 cm backwards in the pelvis frame (towards where the
-    reference model has them), the hip flexion moments meet the target: the remaining
-    hip difference is the hip centre's location, not the torque projection."""
+    """With the reference model's own hip centres (relative to the same pelvis markers)
+    in place of the Harrington regression, the hip flexion moments meet the target: the
+    hip difference is where the two models put the hip, not the torque projection."""
     from gaitlab.model.markersets import load_markerset
 
+    f = _folder(shared_data)
+    offsets = _model_hip_offsets(f / "subject01_simbody.osim")
+    harrington = walk1[0].centres
+    pw, pd = harrington.pelvis_width_m, harrington.pelvis_depth_m
+    # the two models, relative to the ASIS markers: the model's hip 35-39 mm further back
+    back = -offsets["r"][0] * pw - (0.24 * pd + 0.0099)
+    assert 0.03 < back < 0.045, back
     text = Path(load_markerset("opensim-gait2354").path).read_text()
-    cs = walk1[0].centres
-    pw, pd = cs.pelvis_width_m * 1000, cs.pelvis_depth_m * 1000  # mm, as Harrington's
-    # Harrington et al. (2007) in the pelvis frame, 20 mm further back; as fractions of
-    # the ASIS width (the pelvis_offset method's unit).
-    x, y, z = (-0.24 * pd - 9.9 - 20.0) / pw, (-0.30 * pw - 10.9) / pw, (0.33 * pw + 7.3) / pw
-    for side, sign in (("r", 1), ("l", -1)):
+    for side in "rl":
         old = f'[centres.hip_{side}]\nmethod = "harrington2007"'
         assert old in text
+        x, y, z = offsets[side]
         text = text.replace(old, f'[centres.hip_{side}]\nmethod = "pelvis_offset"\n'
-                            f"offset = [{x:.6f}, {y:.6f}, {sign * z:.6f}]")
-    ms = tmp_path / "gait2354-hip-back.toml"
+                            f"offset = [{x:.6f}, {y:.6f}, {z:.6f}]")
+    ms = tmp_path / "gait2354-model-hip.toml"
     ms.write_text(text)
-    f = _folder(shared_data)
     res = run_job(analyze(f / "subject01_walk1.trc", AnalysisSettings(
         static=f / "subject01_static.trc", grf=f / "subject01_walk1_grf.mot",
         external_loads=f / "subject01_walk1_grf.xml", markerset=str(ms), plots=False)))
     assert "fixed point of the pelvis frame" in res.model["centres"]["hip_r"]
     cmp_ = _against_opensim(res, opensim_id)
+    # reached: right 0.094 (r 0.968), left 0.098 (r 0.948)
     for name in ("hip_flexion_r_moment", "hip_flexion_l_moment"):
-        assert cmp_.rmse_per_kg(name) <= 0.15 and cmp_.r(name) >= 0.9, name
+        assert cmp_.rmse_per_kg(name) <= 0.11 and cmp_.r(name) >= 0.94, name
     base_cmp = _against_opensim(walk1[0], opensim_id)
     for name in ("ankle_angle_r_moment", "knee_angle_r_moment"):
         assert cmp_.rmse_per_kg(name) == pytest.approx(base_cmp.rmse_per_kg(name), abs=0.01)
+
+
+def test_knee_moments_are_the_measured_reactions_in_stance(walk1, opensim_id):
+    """No side-specific error in gaitlab's knees: where a foot carries more than half the
+    weight, each knee's flexion moment is the quasi-static moment of that foot's measured
+    reaction about the knee centre on the knee axis, within a few N·m (the foot and shank
+    inertia) on both sides.  OpenSim's reference is not symmetric: its left knee lies
+    ~20 N·m below gaitlab's in stance, its right ~4 N·m (see the previous test's notes).
+    """
+    result = walk1[0]
+    dyn = result.dynamics
+    axes = dof_axes(result.angles.skeleton, result.angles.q)
+    t = result.time
+    window = (t >= 0.4) & (t <= 1.6)
+    offset = {}
+    for s, side in (("r", "right"), ("l", "left")):
+        gr = dyn.lab.grf[side]
+        centre = dyn.lab.loads.joints[f"knee_{s}"].centre
+        quasi_static = -np.einsum("ni,ni->n", np.cross(gr.cop - centre, gr.force)
+                                  + gr.free_moment, axes[f"knee_{s}.rz"])
+        q = dyn.generalized_measured[f"knee_angle_{s}_moment"]
+        stance = gr.force[:, 2] > 0.5 * MASS * 9.81
+        assert stance.sum() > 60
+        diff = (q - quasi_static)[stance]
+        # reached: mean -1.2 / -0.9 N·m, at most 3.5 / 2.5 N·m
+        assert abs(diff.mean()) < 2.0 and np.abs(diff).max() < 5.0, side
+        ref = np.interp(t, opensim_id.time, opensim_id[f"knee_angle_{s}_moment"])
+        offset[side] = float(np.mean((ref - q)[stance & window]))
+    # reached: right -3.8 N·m, left -19.6 N·m
+    assert offset["left"] < -15 and abs(offset["right"]) < 6, offset
