@@ -18,12 +18,24 @@ The whole analysed trial can be stretched instead, or both read from their first
 over the time they share.  The trial's curve is linearly interpolated at the
 reference's sample times; the statistics then have the reference's rate and units
 (Deriv. per second of the reference).
+
+Beside the statistics, the **physical validity** table shows each compared trial's
+verdicts (:mod:`gaitlab.evaluation.validity`), check by check: a derived trial's are
+stored with its analysis (``validity.json``, written by
+:func:`gaitlab.adaptation.derive.create_derived_trial`); a trial analysed by ``gaitlab
+analyze`` shows its gait checks (``summary.json``); others can be given by the app
+(:meth:`CompareView.set_validity`, e.g. the parent of a derived trial on the same
+checks).  An adapted trial is normalised by its own body's mass (its analysis' summary),
+and, having no detected events stored, its gait cycle is read from its estimated GRF
+(the right foot's loading, which the estimate makes exactly zero in swing).
 """
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
@@ -55,8 +67,8 @@ from .plots import PlotLegend, curve_item
 from .project_browser import trial_mass_kg
 from .stored_analysis import latest_complete, load_stored_analysis
 
-__all__ = ["CompareView", "TrialCurves", "align", "first_cycle", "GRF_SOURCES",
-           "TIME_MODES"]
+__all__ = ["CompareView", "TrialCurves", "align", "first_cycle", "cycle_from_grf",
+           "stored_validity", "GRF_SOURCES", "TIME_MODES"]
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +122,51 @@ def first_cycle(summary: dict, side: str = "right") -> tuple[float, float] | Non
                      if isinstance(e, dict) and e.get("side") == side
                      and e.get("kind") == "strike" and isinstance(e.get("time_s"), int | float))
     return (strikes[0], strikes[1]) if len(strikes) >= 2 else None
+
+
+def cycle_from_grf(time: np.ndarray, force: np.ndarray) -> tuple[float, float] | None:
+    """The first gait cycle of a foot from its estimated GRF ``(n, 3)``: from the first
+    frame it becomes loaded to the next (the estimate is exactly zero in swing); None
+    without two such strikes.  A trial loaded from its first frame does not count that
+    frame as a strike."""
+    f = np.nan_to_num(np.asarray(force, float))
+    loaded = np.abs(f).sum(axis=1) > 0
+    starts = np.flatnonzero(loaded[1:] & ~loaded[:-1]) + 1
+    if starts.size < 2:
+        return None
+    t = np.asarray(time, float)
+    return float(t[starts[0]]), float(t[starts[1]])
+
+
+def stored_validity(rec) -> dict[str, Any] | None:
+    """The validity verdicts of a stored analysis: ``{"verdict", "checks": [{"name",
+    "value", "verdict", ...}], "source"}`` -- a derived trial's physical validity
+    (``validity.json``), else the gait checks of ``gaitlab analyze``'s summary; None
+    when it has neither."""
+    if rec is None:
+        return None
+    folder = rec.result_dir
+    if folder is not None and (folder / "validity.json").is_file():
+        try:
+            doc = json.loads((folder / "validity.json").read_text(encoding="utf-8"))
+            if isinstance(doc, dict) and isinstance(doc.get("checks"), list):
+                return {**doc, "source": "physical validity of the analysis"}
+        except (OSError, ValueError):
+            log.warning("unreadable validity.json in %s", folder)
+    summary: Any = None
+    if folder is not None and (folder / "summary.json").is_file():
+        try:
+            summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            summary = None
+    summary = summary if isinstance(summary, dict) else dict(rec.summary or {})
+    val = summary.get("validity")
+    checks = [c for c in val if isinstance(c, dict)] if isinstance(val, list) else []
+    if not checks:
+        return None
+    verdicts = {c.get("verdict") for c in checks}
+    verdict = "fail" if "fail" in verdicts else "pass" if "pass" in verdicts else "n/a"
+    return {"verdict": verdict, "checks": checks, "source": "gait checks of the analysis"}
 
 
 def align(t: np.ndarray, v: np.ndarray, ref_t: np.ndarray, mode: str
@@ -224,13 +281,39 @@ class CompareView(QWidget):
         self.table_caption.setWordWrap(True)
         self.table_caption.setStyleSheet("color:#566573")
 
+        # the physical validity of every compared trial, check by check
+        self.validity_table = QTableWidget(0, 1, self)
+        self.validity_table.setHorizontalHeaderLabels(["Check"])
+        self.validity_table.verticalHeader().setVisible(False)
+        self.validity_table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        self.validity_table.horizontalHeader().setSectionResizeMode(
+            QHeaderView.ResizeMode.ResizeToContents)
+        self.validity_table.verticalHeader().setDefaultSectionSize(20)
+        self.validity_caption = QLabel("", self)
+        self.validity_caption.setWordWrap(True)
+        self.validity_caption.setStyleSheet("color:#566573")
+        #: trial id -> validity given by the app (see :meth:`set_validity`)
+        self._given_validity: dict[int, dict[str, Any]] = {}
+        #: the validity table as data: trial id -> its verdicts (None: none known)
+        self.validity: dict[int, dict[str, Any] | None] = {}
+
         right = QSplitter(Qt.Orientation.Vertical, self)
         right.addWidget(self.graphics)
-        bottom = QWidget(self)
-        bcol = QVBoxLayout(bottom)
+        bottom = QSplitter(Qt.Orientation.Horizontal, self)
+        stats = QWidget(self)
+        bcol = QVBoxLayout(stats)
         bcol.setContentsMargins(4, 2, 4, 2)
         bcol.addWidget(self.table_caption)
         bcol.addWidget(self.table, 1)
+        valid = QWidget(self)
+        vcol = QVBoxLayout(valid)
+        vcol.setContentsMargins(4, 2, 4, 2)
+        vcol.addWidget(self.validity_caption)
+        vcol.addWidget(self.validity_table, 1)
+        bottom.addWidget(stats)
+        bottom.addWidget(valid)
+        bottom.setStretchFactor(0, 1)
+        bottom.setStretchFactor(1, 1)
         right.addWidget(bottom)
         right.setStretchFactor(0, 3)
         right.setStretchFactor(1, 2)
@@ -270,6 +353,7 @@ class CompareView(QWidget):
     def set_project(self, project: Project | None) -> None:
         self.project = project
         self._cache.clear()
+        self._given_validity.clear()
         self.refresh_trials()
 
     def refresh_trials(self) -> None:
@@ -362,8 +446,16 @@ class CompareView(QWidget):
         if stored is not None:
             overlay = load_stored_analysis(stored, capture.lab_frame)
         masses = {s.id: s.mass_kg for s in self.project.subjects()}
+        # an adapted trial's analysis (create_derived_trial's: settings "adaptation")
+        adapted = stored is not None and isinstance(stored.settings.get("adaptation"), dict)
+        summary_mass = stored.summary.get("mass_kg") if adapted else None
+        if not isinstance(summary_mass, int | float) or isinstance(summary_mass, bool) \
+                or not summary_mass > 0:
+            summary_mass = None
+        # a derived trial's body is its own (a scaled character is heavier than its
+        # subject): the mass its analysis used comes before the subject's
         mass = (overlay.mass_kg if overlay is not None and overlay.mass_kg else None) \
-            or trial_mass_kg(rec, masses)
+            or summary_mass or trial_mass_kg(rec, masses)
         grf: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         torques: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         note = ""
@@ -384,6 +476,11 @@ class CompareView(QWidget):
         cycle = None
         if overlay is not None and overlay.tables is not None:
             cycle = first_cycle(dict(overlay.tables.summary))
+        if cycle is None and adapted and overlay is not None and overlay.estimated_grf \
+                and overlay.n_frames > 1:
+            right = [e for e in overlay.estimated_grf if e.foot == "right"]
+            if right:
+                cycle = cycle_from_grf(overlay.time, right[0].force)
         out = TrialCurves(trial_id, rec.name, mass, grf, torques, stored is not None, note,
                           cycle)
         self._cache[key] = out
@@ -400,6 +497,7 @@ class CompareView(QWidget):
         self.rows = []
         self.table.setRowCount(0)
         ids = self.checked_ids()
+        self._fill_validity(ids if self.project is not None else [])
         if self.project is None or len(ids) < 2:
             self.note.setText("Check two or more trials to compare them.")
             self.table_caption.setText("")
@@ -523,6 +621,84 @@ class CompareView(QWidget):
             f"Statistics against the reference {ref.name} (p = {p:g}; {how}). "
             "RMS(p), E.A: N/kg or N·m/kg; Deriv.: the same per second; CC.A: "
             "mean Pearson r over components.")
+
+    # ------------------------------------------------------------------ validity
+
+    def set_validity(self, trial_id: int, validity: dict[str, Any] | None,
+                     source: str = "computed by the app") -> None:
+        """Show ``validity`` (``MotionValidity.to_dict()``) for a trial that has none
+        stored (None: forget it); kept while the project is open."""
+        if validity is None:
+            self._given_validity.pop(int(trial_id), None)
+        else:
+            self._given_validity[int(trial_id)] = {**validity, "source": source}
+        self._fill_validity(self.checked_ids())
+
+    def trial_validity(self, trial_id: int) -> dict[str, Any] | None:
+        """The verdicts shown for a trial: stored with its latest analysis, else given."""
+        if self.project is None:
+            return None
+        stored = stored_validity(latest_complete(self.project.analyses(trial_id)))
+        return stored if stored is not None else self._given_validity.get(int(trial_id))
+
+    def _fill_validity(self, ids: list[int]) -> None:
+        table = self.validity_table
+        table.clear()
+        self.validity = {tid: self.trial_validity(tid) for tid in ids}
+        names: list[str] = []
+        for v in self.validity.values():
+            for c in (v or {}).get("checks", []):
+                if c.get("name") not in names:
+                    names.append(str(c.get("name")))
+        table.setColumnCount(1 + len(ids))
+        table.setRowCount((1 + len(names)) if ids else 0)
+        headers = ["Check"] + [self.project.trial(t).name if self.project else str(t)
+                               for t in ids]
+        table.setHorizontalHeaderLabels(headers)
+        for j, name in enumerate(headers[1:], start=1):
+            table.horizontalHeaderItem(j).setToolTip(name)
+        table.horizontalHeader().setSectionResizeMode(0, QHeaderView.ResizeMode.Interactive)
+        table.setColumnWidth(0, 230)
+        if not ids:
+            self.validity_caption.setText("")
+            return
+        colours = {"pass": "#1e8449", "fail": "#c0392b"}
+        table.setItem(0, 0, QTableWidgetItem("overall verdict"))
+        for r, name in enumerate(names, start=1):
+            table.setItem(r, 0, QTableWidgetItem(name))
+        for j, tid in enumerate(ids, start=1):
+            v = self.validity[tid]
+            if v is None:
+                it = QTableWidgetItem("not analysed")
+                it.setToolTip("no validity stored: analyse the trial")
+                table.setItem(0, j, it)
+                continue
+            top = QTableWidgetItem(str(v.get("verdict", "")))
+            top.setForeground(pg.mkColor(colours.get(v.get("verdict"), "#566573")))
+            top.setToolTip(str(v.get("source", "")))
+            font = top.font()
+            font.setBold(True)
+            top.setFont(font)
+            table.setItem(0, j, top)
+            by_name = {str(c.get("name")): c for c in v.get("checks", [])}
+            for r, name in enumerate(names, start=1):
+                c = by_name.get(name)
+                if c is None:
+                    continue
+                value = c.get("value")
+                text = str(c.get("verdict", ""))
+                if isinstance(value, int | float) and not isinstance(value, bool):
+                    text += f" ({fmt(float(value))})"
+                it = QTableWidgetItem(text)
+                it.setForeground(pg.mkColor(colours.get(c.get("verdict"), "#566573")))
+                tip = [str(c[k]) for k in ("detail", "reference") if c.get(k)]
+                if c.get("low") is not None or c.get("high") is not None:
+                    tip.insert(0, f"range {fmt(c.get('low'))} – {fmt(c.get('high'))}")
+                it.setToolTip("\n".join(tip))
+                table.setItem(r, j, it)
+        self.validity_caption.setText(
+            "Physical validity of each trial (value in brackets; hover for the range "
+            "and the reference).")
 
     def shutdown(self) -> None:
         """Remove the plots while they are all alive (before the window goes)."""

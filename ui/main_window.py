@@ -170,6 +170,9 @@ class MainWindow(QMainWindow):
         self.analysis.analysis_finished.connect(self._on_analysis_finished)
         self.analysis.message.connect(self.show_message)
         self.compare.message.connect(self.show_message)
+        from .companion import follow_comparisons
+
+        follow_comparisons(self)  # two trials compared: both skeletons in the 3D view
         self._skeleton_worker = None
 
         self.browser.trial_activated.connect(self._on_trial_activated)
@@ -178,6 +181,7 @@ class MainWindow(QMainWindow):
         self.browser.export_requested.connect(self._export_trial)
         self.browser.analyse_requested.connect(self._analyse_requested)
         self.browser.compare_requested.connect(self.compare_trials)
+        self._add_adapt_to_browser_menu()
 
         self.project_label = QLabel(self)
         self.statusBar().addPermanentWidget(self.project_label)
@@ -268,6 +272,38 @@ class MainWindow(QMainWindow):
             "Reconstruct the skeleton and joint angles of the open trial (in the background)")
         self.clear_overlay_action = act(analysis, "&Hide analysis results",
                                         lambda: self.set_overlay(None))
+
+        adapt = mb.addMenu("A&dapt")
+        self.adapt_menu = adapt
+        self.adapt_actions: dict[str, QAction] = {}
+        for kind, text, tip in (
+                ("morphology", "&Morphology…", "Retarget the trial onto another body: "
+                 "scale, femur/tibia, upper/lower, structure, gender, mass"),
+                ("erect", "&Erect percentile…", "Walk the trial in a bent or more erect "
+                 "style"),
+                ("step_length", "&Step length…", "Longer or shorter strides, cadence kept"),
+                ("velocity", "&Velocity…", "Walk the trial faster or slower")):
+            self.adapt_actions[kind] = act(
+                adapt, text, lambda _=False, k=kind: self.adaptation_dialog(k), None,
+                tip + "; the derived trial is analysed and compared with its parent")
+        adapt.addSeparator()
+        self.study_action = act(adapt, "S&tudy…", lambda: self.study_dialog(), None,
+                                "Sweep one adaptation parameter over the trial and measure "
+                                "its influence on the GRF and the validity")
+        adapt.aboutToShow.connect(self._update_adapt_actions)
+        sm = self.browser.tree.selectionModel()
+        if sm is not None:  # the actions follow the browser's selection
+            sm.selectionChanged.connect(lambda *_: self._update_adapt_actions())
+        self._adaptation_dialog = None
+        self._adaptation_runner = None
+        self._study_dialog = None
+        self._update_adapt_actions()
+
+        synthesis = mb.addMenu("&Synthesis")
+        self.resynthesize_action = act(
+            synthesis, "&Resynthesize…", lambda: self.resynthesize_dialog(), None,
+            "Walk the open trial again by forward dynamics (MuJoCo), as its own or "
+            "another character; the result opens beside it")
 
         helpm = mb.addMenu("&Help")
         act(helpm, "&About gaitlab", self._about)
@@ -686,6 +722,184 @@ class MainWindow(QMainWindow):
             log.exception("comparison failed")
             self.show_message(f"comparison failed: {type(e).__name__}: {e}")
 
+    def show_comparison(self, source_id: int, derived_id: int) -> None:
+        """Open the compare view with ``source_id`` (the reference) and ``derived_id``
+        (a trial made from it), re-reading the project's trials first."""
+        try:
+            self.browser.refresh()
+            self._update_project_label()
+            self.compare.refresh_trials()
+            self.compare.set_trials([int(source_id), int(derived_id)],
+                                    reference=int(source_id))
+            self.tabs.setCurrentWidget(self.compare)
+        except GaitlabError as e:
+            self.show_message(str(e))
+        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
+            log.exception("comparison failed")
+            self.show_message(f"comparison failed: {type(e).__name__}: {e}")
+
+    # ------------------------------------------------------------------ adaptation
+
+    def _adapt_trial_id(self, trial_id: int | None = None) -> int | None:
+        """The trial an Adapt action works on: the given one, else the one trial
+        selected in the browser, else the open one."""
+        if trial_id is not None:
+            return int(trial_id)
+        selected = self.browser.selected_trial_ids() if self.project is not None else []
+        if len(selected) == 1:
+            return selected[0]
+        return self.trial.id if self.trial is not None else None
+
+    def _add_adapt_to_browser_menu(self) -> None:
+        """The browser's context menu gets an Adapt submenu for one trial."""
+        import weakref
+
+        # weak: the browser must not keep the window alive (tests delete windows early)
+        window = weakref.ref(self)
+        base = type(self.browser).build_menu
+
+        def build_menu(ids: list[int]):
+            self = window()
+            menu = base(self.browser, ids)
+            menu.addSeparator()
+            sub = menu.addMenu("Adapt")
+            sub.setEnabled(len(ids) == 1)
+            for kind, text in (("morphology", "Morphology…"),
+                               ("erect", "Erect percentile…"),
+                               ("step_length", "Step length…"), ("velocity", "Velocity…")):
+                sub.addAction(text).triggered.connect(
+                    lambda _=False, k=kind: self.adaptation_dialog(k, ids[0]))
+            sub.addSeparator()
+            sub.addAction("Study…").triggered.connect(lambda: self.study_dialog(ids[0]))
+            return menu
+
+        self.browser.build_menu = build_menu
+
+    def _update_adapt_actions(self) -> None:
+        on = self.project is not None and self._adapt_trial_id() is not None
+        for a in (*self.adapt_actions.values(), self.study_action):
+            a.setEnabled(on)
+
+    def adaptation_dialog(self, kind: str, trial_id: int | None = None):
+        """Open the adaptation dialog ``kind`` (``morphology``, ``erect``,
+        ``step_length``, ``velocity``) for a trial (default: the selected or open one);
+        returns it, or None with a message."""
+        from .adaptation_dialogs import AdaptationDialog
+
+        try:
+            tid = self._adapt_trial_id(trial_id)
+            if self.project is None or tid is None:
+                self.show_message("select or open a trial to adapt it")
+                return None
+            if self._adaptation_runner is not None and self._adaptation_runner.is_running:
+                self.show_message("an adapted trial is being created; wait for it")
+                return None
+            old = self._adaptation_dialog
+            if old is not None:
+                old.close()
+            dlg = AdaptationDialog(self.project, self.project.trial(tid), kind, self)
+            dlg.requested.connect(self._on_adaptation_requested)
+            dlg.finished.connect(dlg.deleteLater)
+            dlg.destroyed.connect(lambda: setattr(self, "_adaptation_dialog", None))
+            self._adaptation_dialog = dlg
+            dlg.open()
+            return dlg
+        except GaitlabError as e:
+            self.show_message(str(e))
+        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
+            log.exception("could not open the adaptation dialog")
+            self.show_message(f"cannot adapt: {type(e).__name__}: {e}")
+        return None
+
+    def _on_adaptation_requested(self, request) -> None:
+        """OK in an adaptation dialog: create and analyse the trial in the background."""
+        from .adaptation_runner import AdaptationRunner
+
+        try:
+            if self.project is None:
+                return
+            old = self._adaptation_runner
+            if old is not None and not old.is_running:  # its dialog goes with it
+                old.dialog.deleteLater()
+                old.deleteLater()
+            runner = AdaptationRunner(self.project, request, self)
+            runner.finished.connect(self._on_derived_trial)
+            runner.failed.connect(
+                lambda msg: self.show_message(f"adaptation failed: {msg}"))
+            runner.cancelled.connect(
+                lambda: self.show_message("adaptation cancelled: no trial was created"))
+            self._adaptation_runner = runner
+            self.show_message(f"creating an adapted trial of "
+                              f"{self.project.trial(request.trial_id).name}…")
+            runner.start()
+        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
+            log.exception("could not start the adaptation")
+            self.show_message(f"cannot adapt: {type(e).__name__}: {e}")
+
+    def _on_derived_trial(self, result) -> None:
+        """A derived trial was stored: compare it with its parent, with the verdicts."""
+        try:
+            self.compare.set_validity(result.parent_id, result.parent_validity,
+                                      "physical validity of its own motion (not stored)")
+            self.show_comparison(result.parent_id, result.trial_id)
+            rec, v = result.derived.record, result.validity
+            failed = [c["name"] for c in v["checks"] if c["verdict"] == "fail"]
+            self.show_message(f"created {rec.name} ({rec.kind}): physical validity "
+                              f"{v['verdict']}" + (f", failed: {', '.join(failed)}"
+                                                   if failed else ""))
+        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
+            log.exception("could not show the derived trial")
+            self.show_message(f"the trial was created but cannot be shown: {e}")
+
+    def study_dialog(self, trial_id: int | None = None, out_dir=None):
+        """Open the influence-study dialog for a trial (default: the selected or open
+        one); returns it, or None with a message."""
+        from .study_dialog import StudyDialog
+
+        try:
+            tid = self._adapt_trial_id(trial_id)
+            if self.project is None or tid is None:
+                self.show_message("select or open a trial to study it")
+                return None
+            old = self._study_dialog
+            if old is not None:
+                old.close()
+            dlg = StudyDialog(self.project, self.project.trial(tid), self, out_dir=out_dir)
+            dlg.finished.connect(dlg.deleteLater)
+            dlg.destroyed.connect(lambda: setattr(self, "_study_dialog", None))
+            self._study_dialog = dlg
+            dlg.show()
+            return dlg
+        except GaitlabError as e:
+            self.show_message(str(e))
+        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
+            log.exception("could not open the study dialog")
+            self.show_message(f"cannot run a study: {type(e).__name__}: {e}")
+        return None
+
+    def _shutdown_adaptation(self) -> None:
+        """Stop the adaptation's background work (closing the window)."""
+        for dlg in (self._adaptation_dialog, self._study_dialog):
+            if dlg is not None:
+                dlg.close()
+        runner = self._adaptation_runner
+        if runner is not None and runner.is_running:
+            runner.stop()
+
+    def resynthesize_dialog(self, trial_id: int | None = None):
+        """Open the Resynthesize dialog for ``trial_id`` (default: the open trial);
+        returns it (or None, with a message, when there is nothing to resynthesise)."""
+        from .resynthesis_dialog import open_resynthesis_dialog
+
+        try:
+            return open_resynthesis_dialog(self, trial_id)
+        except GaitlabError as e:
+            self.show_message(str(e))
+        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
+            log.exception("could not open the resynthesis dialog")
+            self.show_message(f"cannot resynthesise: {type(e).__name__}: {e}")
+        return None
+
     def run_kinematics(self):
         """Run the core's analysis (:func:`gaitlab.analysis.analyze.analyze`) on the open
         trial in the background, with a progress dialog that can cancel it; its skeleton,
@@ -848,10 +1062,15 @@ class MainWindow(QMainWindow):
             if dlg is not None and dlg.is_running:
                 dlg.cancel()
                 dlg.worker.wait()
-            for worker in (getattr(self, "_analysis_worker", None), self._skeleton_worker):
+            resyn = getattr(self, "_resynthesis_dialog", None)
+            if resyn is not None:
+                resyn.shutdown()
+            for worker in (getattr(self, "_analysis_worker", None), self._skeleton_worker,
+                           getattr(self, "_companion_worker", None)):
                 if worker is not None and worker.is_running:
                     worker.cancel()
                     worker.wait()
+            self._shutdown_adaptation()
             self.analysis.shutdown()
             self.playback.pause()
             self.save_settings()

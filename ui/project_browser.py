@@ -67,7 +67,11 @@ def grf_error_text(summary: dict[str, Any]) -> str:
 
 
 def trial_mass_kg(rec: TrialRecord, subject_mass: dict[int, float | None]) -> float | None:
-    """The mass shown for a trial: its subject's, else the one its file gives."""
+    """The mass shown for a trial: its subject's, else the one its file gives; a
+    resynthesis' own target character's first (it need not weigh what its subject does)."""
+    target = (rec.parameters or {}).get("target") if rec.is_derived else None
+    if isinstance(target, dict) and isinstance(target.get("mass_kg"), int | float):
+        return float(target["mass_kg"])
     if rec.subject_id is not None and subject_mass.get(rec.subject_id) is not None:
         return subject_mass[rec.subject_id]
     m = rec.metadata.get("file_mass_kg")

@@ -13,6 +13,14 @@ the ground reaction on the body at the centre of pressure, 1 m per body weight (
 :data:`FALLBACK_N_PER_M` newtons when the subject's mass is unknown).  Analysis results
 (skeleton, centre of mass, estimated GRF) come as an
 :class:`~gaitlab_ui.analysis_overlay.AnalysisOverlay`, drawn in their own colours.
+
+A second trial's skeleton can be drawn with the trial's own (:meth:`SceneView.set_companion`:
+the compared trial, e.g. the source of a resynthesis beside its result), in its own
+colour and a little thinner, at the same time of the cursor (both trials' times are read
+alike: a resynthesis keeps its source's time base).  It is built like the main skeleton
+(bones of the shared unit shapes moved by precomputed matrices), so a frame costs a few
+more matrix copies and 10-20 % more render, and nothing at all while there is no companion.
+It is opaque: a translucent one doubled the render time of a frame (measured, software GL).
 """
 
 from __future__ import annotations
@@ -72,7 +80,12 @@ COLOURS = {
     "bone": "#d2b48c",
     "joint": "#7d5a2c",
     "com": "#1b2631",
+    "companion_bone": "#5b8fd1",
 }
+
+#: The companion skeleton's bones are this much thinner than their model's (it overlaps
+#: the trial's own, which stays visible inside it).
+COMPANION_THINNING = 0.8
 
 _ARROW_WIDTH = 0.5  # m of cross-section per unit of the arrow's geometry
 
@@ -245,6 +258,10 @@ class SceneView(QWidget):
         self.bone_actors: list = []
         self.joint_mesh: pv.PolyData | None = None
         self.com_actors: list = []
+        self.companion: AnalysisOverlay | None = None
+        self.companion_name = ""
+        self.companion_bone_actors: list = []
+        self._companion_moving: list[_MovingActor] = []
         self._moving: list[_MovingActor] = []
         self._overlay_moving: list[_MovingActor] = []
         self._overlay_actors: list = []
@@ -261,6 +278,10 @@ class SceneView(QWidget):
     def set_trial(self, view: TrialView | None) -> None:
         """Show ``view`` (None: an empty lab); builds every actor for the trial once."""
         p = self.plotter
+        # the companion stays while the same trial is rebuilt (e.g. its mass became known)
+        same = view is not None and self.view is not None and view.trial_id == \
+            self.view.trial_id and view.trial_id is not None
+        companion = (self.companion, self.companion_name) if same else (None, "")
         p.clear_actors()
         p.renderer.RemoveAllViewProps()  # the text and label actors added directly
         self._clear_state()
@@ -273,6 +294,8 @@ class SceneView(QWidget):
             self._build_info(view)
             if view.overlay is not None:
                 self._build_overlay(view.overlay)
+            if companion[0] is not None:
+                self._build_companion(*companion)
         self._update_legend()
         self.set_camera_preset(self.camera_preset, render=False)
         self.frame = -1
@@ -295,6 +318,42 @@ class SceneView(QWidget):
         self._update_legend()
         self._show_time(self.cursor.time, force=True)
         self.request_render()
+
+    def set_companion(self, overlay: AnalysisOverlay | None, name: str = "") -> None:
+        """Draw (or remove, None) a second trial's skeleton with the open trial's.
+
+        overlay: that trial's analysis overlay (its ``joint_centres`` and ``bones`` are
+        drawn; nothing else), on its own time base, read at the cursor's time and hidden
+        outside it.  name: the trial's name, for the legend.  Kept until another trial is
+        opened or it is removed.
+        """
+        for a in self.companion_bone_actors:
+            self.plotter.renderer.RemoveActor(a)
+        self.companion_bone_actors, self._companion_moving = [], []
+        self.companion, self.companion_name = None, ""
+        if self.view is not None and overlay is not None and overlay.has_skeleton:
+            self._build_companion(overlay, name)
+        self._update_legend()
+        self._show_time(self.cursor.time, force=True)
+        self.request_render()
+
+    def _build_companion(self, ov: AnalysisOverlay, name: str) -> None:
+        self.companion, self.companion_name = ov, name
+        jc = ov.joint_centres
+        for b in ov.bones:
+            a, z = jc[:, b.proximal], jc[:, b.distal]
+            if b.start:
+                a = a + b.start * (z - a)
+            mats, ok = segment_matrices(a, z, COMPANION_THINNING * b.radius_m)
+            actor = self._shape_actor(b.shape if b.shape in self._mappers else "cylinder",
+                                      COLOURS["companion_bone"])
+            self.companion_bone_actors.append(actor)
+            self._companion_moving.append(_MovingActor(actor, mats, ok))
+
+    @property
+    def skeleton_count(self) -> int:
+        """How many skeletons are drawn: the trial's own, and the companion's."""
+        return int(bool(self.bone_actors)) + int(bool(self.companion_bone_actors))
 
     def _scene_extent(self, view: TrialView | None) -> tuple[np.ndarray, np.ndarray]:
         pts = []
@@ -532,6 +591,9 @@ class SceneView(QWidget):
             entries.append(("skeleton: model segments, joint centres", COLOURS["joint"]))
         if self.com_actors:
             entries.append(("centre of mass, its ground projection", COLOURS["com"]))
+        if self.companion_bone_actors:
+            entries.append((f"compared: {self.companion_name or 'second trial'} (skeleton)",
+                            COLOURS["companion_bone"]))
         for k, (text, colour) in enumerate(entries):
             a = self._text_actor(text, (0.992, 0.992 - 0.032 * k), top=True, right=True,
                                  size=12)
@@ -585,10 +647,23 @@ class SceneView(QWidget):
                 jc = ov.joint_centres[j]
                 self.joint_mesh.points[:] = np.nan_to_num(jc)
                 self.joint_mesh.Modified()
+        comp = self.companion
+        if comp is not None:
+            self._show_companion(comp, t)
         if self._time_actor is not None:
             n = view.n_frames
             frame_txt = f"frame {i + 1}/{n}   " if n else ""
             self._time_actor.SetInput(f"{frame_txt}t = {t:.3f} s")
+
+    def _show_companion(self, comp: AnalysisOverlay, t: float) -> None:
+        """The companion skeleton at time ``t``: its nearest frame, hidden outside its
+        span (half a frame of slack at each end)."""
+        n = comp.n_frames
+        half = 0.5 * float(comp.time[-1] - comp.time[0]) / (n - 1) if n > 1 else 0.0
+        inside = n and comp.time[0] - half <= t <= comp.time[-1] + half
+        j = comp.frame_at(t) if inside else -1
+        for m in self._companion_moving:
+            m.show_frame(j)
 
     def _show_frame(self, i: int) -> None:
         view = self.view

@@ -50,6 +50,11 @@ class _Runner(QObject):
             self.failed.emit(f"unexpected error: {type(e).__name__}: {e}")
         else:
             self.finished.emit(result)
+        finally:
+            # the thread's event loop has nothing more to do: end it now, so that a
+            # JobWorker.wait() in the GUI thread (at shutdown) returns at once instead of
+            # timing out (the GUI-thread slot that would quit it cannot run meanwhile)
+            self.thread().quit()
 
     def _on_progress(self, step: Progress) -> None:
         self.progress.emit(float(step.fraction), step.message)
