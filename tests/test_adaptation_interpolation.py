@@ -1,12 +1,17 @@
-"""Step length, erect percentile, velocity and blends on the real trial subject01_walk1."""
+"""Step length, erect percentile, velocity and blends on the real trial subject01_walk1,
+the over-ground capture gait-raw.c3d and the sample project's character1_erect_1."""
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from gaitlab.adaptation.derive import analysis_settings
+from gaitlab.adaptation.derive import analysis_settings, motion_of_capture
 from gaitlab.adaptation.dynamics import analyse_motion, reference_of
+from gaitlab.adaptation.foot_planting import plant_above_floor, transformed_targets
 from gaitlab.adaptation.interpolation import (
     BENT_POSTURE_DEG,
     blend,
@@ -20,7 +25,7 @@ from gaitlab.adaptation.parameters import BlendParameters, InterpolationParamete
 from gaitlab.analysis.analyze import analyze
 from gaitlab.dynamics.validity import walking_speed
 from gaitlab.errors import ParameterError
-from gaitlab.evaluation.validity import foot_sliding, ground_penetration
+from gaitlab.evaluation.validity import continuity, foot_sliding, ground_penetration
 from gaitlab.io import read_capture
 from gaitlab.jobs import run_job
 
@@ -32,6 +37,34 @@ def motion(shared_data):
     result = run_job(analyze(cap, analysis_settings(static=folder / "subject01_static.trc",
                                                     mass_kg=72.6)))
     return Motion.from_analysis(result, cap)
+
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
+
+
+@pytest.fixture(scope="module")
+def gait_raw(shared_data):
+    return motion_of_capture(read_capture(shared_data / "c3d-org" / "gait-raw.c3d"))
+
+
+@pytest.fixture(scope="module")
+def sample_erect():
+    """character1_erect_1 of the sample project (74 kg, 1.8 m, male: its README)."""
+    index = SAMPLE / "truth" / "index.json"
+    if not index.is_file():
+        pytest.fail(f"the sample project is missing: expected {index} (run `gaitlab sample`)")
+    trial = next(t for t in json.loads(index.read_text())["trials"]
+                 if t["name"] == "character1_erect_1")
+    sha = trial["c3d_sha256"]
+    cap = read_capture(SAMPLE / "originals" / sha[:2] / f"{sha}.c3d")
+    return motion_of_capture(cap, mass_kg=74.0, height_m=1.8, gender="male")
+
+
+def _feet(m: Motion) -> tuple[float, float, list]:
+    """Penetration (mm), worst sliding per flat-foot phase (cm), continuity checks."""
+    body, ref = m.body_motion(), reference_of(m)
+    return (ground_penetration(body, m.support, ref).value,
+            foot_sliding(body, m.support, ref).value, continuity(body))
 
 
 def _speed(m: Motion) -> float:
@@ -148,3 +181,66 @@ def test_blend_registers_the_gait_cycles(motion):
     with pytest.raises(ParameterError, match="complete gait cycle"):
         short = motion.with_(time=motion.time[:50], q=motion.q[:50])
         blend(short, motion, BlendParameters(weight=0.5))
+
+
+# Before the pelvis height was shared out with the legs (issue 6): gait-raw's step 0.7
+# sank 6.3 mm, its step 1.5 6.4 mm, its erect 1.2 8.3 mm; the sample's step 0.7 7.3 mm;
+# walk1's deep crouch (erect 0.8) 6.8 mm with 1.74 mm of position content above 12 Hz;
+# walk1's time warps kept the capture's own 1.05 cm drift (1.16 cm at 1.33).
+@pytest.mark.parametrize("params, pen_mm", [({"step_length": 0.7}, 3.5),
+                                            ({"step_length": 1.5}, 3.5),
+                                            ({"erect": 1.1}, 3.5),
+                                            ({"erect": 1.2}, 4.0)])
+def test_overground_interpolations_keep_the_stance_feet_on_the_floor(gait_raw, params,
+                                                                     pen_mm):
+    out = interpolate(gait_raw, InterpolationParameters(**params))
+    pen, slide, cont = _feet(out)
+    assert pen < pen_mm
+    assert slide < 1.0
+    assert all(c.verdict == "pass" for c in cont)
+
+
+def test_sample_shorter_steps_do_not_sink(sample_erect):
+    pen, slide, cont = _feet(interpolate(sample_erect,
+                                         InterpolationParameters(step_length=0.7)))
+    assert pen < 3.5 and slide < 1.0
+    assert all(c.verdict == "pass" for c in cont)
+
+
+def test_deep_crouch_is_solved_to_convergence_without_jerk(motion):
+    out = interpolate(motion, InterpolationParameters(erect=0.8))
+    pen, slide, cont = _feet(out)
+    assert pen < 2.0 and slide < 1.0
+    assert cont[0].value < 1.0 and cont[1].value < 0.05  # mm, m/s above 12 Hz
+    # still the crouch: the pelvis stays lower than the original's throughout
+    z = motion.column("root.tz")
+    assert np.max(out.q[:, z] - motion.q[:, z]) < 0.0
+    assert np.mean(out.q[:, z] - motion.q[:, z]) < -0.03
+
+
+@pytest.mark.parametrize("factor", [0.67, 1.33])
+def test_time_warped_feet_are_replanted_on_the_belt(motion, factor):
+    pen, slide, cont = _feet(interpolate(motion, InterpolationParameters(velocity=factor)))
+    assert pen < 2.0 and slide < 0.5
+    assert all(c.verdict == "pass" for c in cont)
+    warped = interpolate(motion, InterpolationParameters(velocity=factor, plant="preserve"))
+    assert _feet(warped)[1] > 1.0  # the capture's own drift, time warped
+
+
+def test_pelvis_and_legs_share_the_lift_where_the_legs_cannot_reach(motion):
+    """The original's own foot path as targets, the pelvis 10 cm too low throughout:
+    the legs cannot reach the footholds, the pelvis height rises where they run out of
+    reach and the feet stay above the floor instead of sinking."""
+    z = motion.column("root.tz")
+    q = np.array(motion.q)
+    q[:, z] -= 0.10
+    targets = transformed_targets(motion, lambda p: np.asarray(p, float),
+                                  motion.contact_heights, motion.ground_velocity,
+                                  motion.ground_z, mode="lock", lift=True)
+    out, report = plant_above_floor(motion.with_(q=q), targets)
+    pen, slide, cont = _feet(out)
+    assert pen < 5.0 and slide < 1.0
+    assert all(c.verdict == "pass" for c in cont)
+    rise = out.q[:, z] - q[:, z]
+    assert rise.max() > 0.05 and rise.mean() > 0.005  # m: by 9 mm on average, 9 cm at most
+    assert max(report.max_miss_m.values()) > 0.01  # the footholds are out of reach

@@ -31,6 +31,10 @@ Targets come from the adaptations (:func:`transformed_targets`): the original fo
 mapped to the new character (a similarity for a change of size), optionally with its
 drift relative to the ground removed while the foot is flat (``lock``) and lifted where
 it would sink below the floor.
+
+:func:`plant_above_floor` (the interpolations') also applies the floor term to the
+targeted stance feet, so that the pelvis height and the legs share the lift where a
+foothold is out of the adapted legs' reach, and solves to convergence.
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ __all__ = [
     "FootTargets",
     "PlantReport",
     "plant_feet",
+    "plant_above_floor",
     "transformed_targets",
     "LegChains",
 ]
@@ -226,8 +231,13 @@ def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:
 
 def _solve(chains: LegChains, q0: np.ndarray, start: np.ndarray, targets: FootTargets,
            floors: dict[str, dict[str, float]], rate: float, use_root: bool,
-           iterations: int) -> tuple[np.ndarray, dict[str, int], int]:
-    """The cost of the module docstring over all frames; returns the solved ``q``."""
+           iterations: int, stance_floor_m: float | None = None
+           ) -> tuple[np.ndarray, dict[str, int], int]:
+    """The cost of the module docstring over all frames; returns the solved ``q``.
+
+    stance_floor_m: when given, the floor term also holds the targeted (stance) heels and
+    toes at or above their resting height less this (m), not only the free ones.
+    """
     n = q0.shape[0]
     dofs: list[int] = []
     for s in SIDES:
@@ -262,11 +272,16 @@ def _solve(chains: LegChains, q0: np.ndarray, start: np.ndarray, targets: FootTa
                     jtr += np.einsum("nki,nk->ni", jw, r)
                 floor = floors.get(s, {}).get(name)
                 if floor is not None and name != "ankle":
-                    low = ~on & (p[:, 2] < floor)
+                    level = np.full(n, floor)
+                    held = ~on
+                    if stance_floor_m is not None:
+                        level[on] -= stance_floor_m
+                        held = np.ones(n, dtype=bool)
+                    low = held & (p[:, 2] < level)
                     if low.any():
                         low_any |= low
                         jz = jac[name][:, 2, :] * (FLOOR_WEIGHT * low)[:, None]
-                        rz = (p[:, 2] - floor) * FLOOR_WEIGHT * low
+                        rz = (p[:, 2] - level) * FLOOR_WEIGHT * low
                         jtj += jz[:, :, None] * jz[:, None, :]
                         jtr += jz * rz[:, None]
             lifted[s] = int(low_any.sum())
@@ -301,11 +316,18 @@ def plant_feet(motion: Motion, targets: FootTargets, *, use_root: bool = True,
     then stays on the original's branch of the leg's inverse kinematics.  Returns the
     re-planted motion and how close the feet came (:class:`PlantReport`).
     """
+    return _plant(motion, targets, use_root=use_root, iterations=iterations, start=start)
+
+
+def _plant(motion: Motion, targets: FootTargets, *, use_root: bool = True,
+           iterations: int = 15, start: np.ndarray | None = None,
+           stance_floor_m: float | None = None) -> tuple[Motion, PlantReport]:
+    """:func:`plant_feet`, optionally with the floor term on the stance feet too."""
     chains = LegChains(motion)
     floors = {s: {k: motion.ground_z + h for k, h in motion.contact_heights.get(s, {}).items()}
               for s in SIDES}
     q, lifted, its = _solve(chains, motion.q, motion.q if start is None else start, targets,
-                            floors, motion.rate_hz, use_root, iterations)
+                            floors, motion.rate_hz, use_root, iterations, stance_floor_m)
     max_miss, rms_miss = {}, {}
     for s in SIDES:
         _, _, pts = chains.fk(q, s)
@@ -438,3 +460,25 @@ def _longest_run(mask: np.ndarray) -> tuple[int, int]:
         return 0, 0
     i = int(np.argmax(e - s))
     return int(s[i]), int(e[i])
+
+
+def plant_above_floor(motion: Motion, targets: FootTargets, *,
+                      start: np.ndarray | None = None, margin_m: float = LIFT_TOLERANCE_M,
+                      iterations: int = 40) -> tuple[Motion, PlantReport]:
+    """:func:`plant_feet` with the floor term on the stance feet too: every targeted heel
+    and toe is held at or above its resting height less ``margin_m`` (m), the free ones
+    at it, whatever the targets ask.
+
+    The targets only ask (a miss is weighed against the legs' and the pelvis height's
+    changes and their smoothness); where the adapted legs cannot reach a foothold the
+    solve would rather sink the foot a few millimetres than move the pelvis.  The floor
+    term, three times a target's weight and one-sided, makes the pelvis height (the
+    root's, a regularised unknown of the same solve) and the legs share the lift instead.
+
+    iterations: Gauss-Newton iterations at most; the solve stops when it has converged.
+    A style far from the start (the crouch, its knees 24 deg away from the original's)
+    needs ~30: stopped at 15, the crouch's heel strikes were left half solved -- jerky
+    (1.7-2.5 mm of position content above 12 Hz) and sinking up to 6.8 mm.
+    """
+    return _plant(motion, targets, start=start, stance_floor_m=margin_m,
+                  iterations=iterations)

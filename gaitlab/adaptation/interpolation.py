@@ -28,7 +28,16 @@ their footholds, and the legs are re-planted by inverse kinematics.
 
 **Velocity** (factor ``v``).  The motion is played ``v`` times faster (resampled at the
 same frame rate by cubic splines of every dof): cadence times ``v``, step length kept,
-the ground (a treadmill's belt) ``v`` times faster.
+the ground (a treadmill's belt) ``v`` times faster.  The played motion's stance feet are
+then re-planted on that ground (``plant="lock"``): a capture's own drift relative to the
+belt (walk1: 1.05 cm per stance) would otherwise stay, time-warped.
+
+**Feet and pelvis** (step length, erect, velocity).  The stance-foot targets are lifted
+where they would sink more than 2 mm and the inverse kinematics holds every stance heel
+and toe above that level too, solved to convergence
+(:func:`~gaitlab.adaptation.foot_planting.plant_above_floor`): where a foothold is out of
+the adapted legs' reach (the crouch's lowered pelvis at heel strike) the pelvis height
+and the legs share the lift, instead of the foot sinking.
 
 **Blend** of two motions registered on their gait cycles: the strikes of one foot mark
 the cycles' starts; both motions are resampled on the phase (cycle count and fraction),
@@ -42,7 +51,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from gaitlab.adaptation.foot_planting import plant_feet, transformed_targets
+from gaitlab.adaptation.foot_planting import (
+    plant_above_floor,
+    plant_feet,
+    transformed_targets,
+)
 from gaitlab.adaptation.motion import FOOT_LANDMARKS, SIDES, Motion
 from gaitlab.adaptation.parameters import BlendParameters, InterpolationParameters
 from gaitlab.adaptation.retargeting import change_structure
@@ -83,7 +96,7 @@ def interpolate(motion: Motion, params: InterpolationParameters) -> Motion:
     if params.erect != 1.0:
         out = change_erect(out, params.erect, params.plant)
     if params.velocity != 1.0:
-        out = change_velocity(out, params.velocity)
+        out = change_velocity(out, params.velocity, params.plant)
     return out.with_(history=motion.history + (params.to_dict(),))
 
 
@@ -107,16 +120,17 @@ def change_step_length(motion: Motion, factor: float, plant: str = "lock") -> Mo
                          notes=motion.notes + (f"step length x{factor:g}",))
     everywhere = {s: np.ones(motion.n_frames, dtype=bool) for s in SIDES}
     targets = transformed_targets(motion, transform, motion.contact_heights, gv,
-                                  motion.ground_z, mode="preserve", contact=everywhere)
+                                  motion.ground_z, mode="preserve", contact=everywhere,
+                                  lift=True)
     if plant == "lock":
         # the drift is removed only where the original foot was on the ground
         locked = transformed_targets(motion, transform, motion.contact_heights, gv,
-                                     motion.ground_z, mode="lock")
+                                     motion.ground_z, mode="lock", lift=True)
         for s in SIDES:
             on = motion.support.contact[s]
             for k in targets.points[s]:
                 targets.points[s][k][on] = locked.points[s][k][on]
-    planted, _ = plant_feet(moved, targets)
+    planted, _ = plant_above_floor(moved, targets)
     return planted
 
 
@@ -161,12 +175,12 @@ def change_erect(motion: Motion, erect: float, plant: str = "lock") -> Motion:
         "bent style; pelvis moved to keep the stance footholds",))
     targets = transformed_targets(motion, lambda p: np.asarray(p, float),
                                   motion.contact_heights, motion.ground_velocity,
-                                  motion.ground_z, mode=plant)
+                                  motion.ground_z, mode=plant, lift=True)
     start = np.array(q)
     legs = [i for i, c in enumerate(motion.skeleton.coordinates)
             if c.startswith(("hip_", "knee_", "ankle_"))]
     start[:, legs] = motion.q[:, legs]
-    planted, _ = plant_feet(styled, targets, start=start)
+    planted, _ = plant_above_floor(styled, targets, start=start)
     return planted
 
 
@@ -183,8 +197,14 @@ def _angular_columns(motion: Motion) -> np.ndarray:
                      for c in motion.skeleton.coordinates])
 
 
-def change_velocity(motion: Motion, factor: float) -> Motion:
-    """The motion played ``factor`` times faster at the same frame rate."""
+def change_velocity(motion: Motion, factor: float, plant: str = "lock") -> Motion:
+    """The motion played ``factor`` times faster at the same frame rate.
+
+    plant: ``"lock"`` re-plants the stance feet of the played motion (their drift
+    relative to the faster or slower ground removed while flat, lifted where they would
+    sink, the pelvis height shared out with the legs); ``"preserve"`` leaves the time
+    warp as it is.
+    """
     if factor == 1.0:
         return motion
     t0 = float(motion.time[0])
@@ -193,10 +213,18 @@ def change_velocity(motion: Motion, factor: float) -> Motion:
     new_time = t0 + np.arange(n_new) / motion.rate_hz
     source_time = t0 + (new_time - t0) * factor
     q = _spline_resample(motion.time, motion.q, source_time, _angular_columns(motion))
-    return motion.with_(time=new_time, q=q,
-                        ground_velocity=np.asarray(motion.ground_velocity, float) * factor,
-                        notes=motion.notes + (f"velocity x{factor:g}: played {factor:g} "
-                                              "times faster, strides kept",))
+    played = motion.with_(time=new_time, q=q,
+                          ground_velocity=np.asarray(motion.ground_velocity, float) * factor,
+                          notes=motion.notes + (f"velocity x{factor:g}: played {factor:g} "
+                                                "times faster, strides kept",))
+    if plant != "lock":
+        return played
+    # the played motion's own feet, drift relative to its ground removed and lifted
+    targets = transformed_targets(played, lambda p: np.asarray(p, float),
+                                  played.contact_heights, played.ground_velocity,
+                                  played.ground_z, mode="lock", lift=True)
+    planted, _ = plant_above_floor(played, targets)
+    return planted
 
 
 # --------------------------------------------------------------------------- blend
