@@ -31,13 +31,23 @@ def settings_for(**kwargs):
 
 def analyze_file(path: str | Path, *, static=None, grf=None, external_loads=None,
                  mass_kg=None, out_dir=None, dof=38, plots=False):
-    """Analyse ``path`` end to end; returns ``(AnalysisResult, seconds)``."""
+    """Analyse ``path`` end to end; returns ``(AnalysisResult, seconds)`` (wall-clock)."""
+    result, wall, _ = analyze_file_timed(path, static=static, grf=grf,
+                                         external_loads=external_loads, mass_kg=mass_kg,
+                                         out_dir=out_dir, dof=dof, plots=plots)
+    return result, wall
+
+
+def analyze_file_timed(path: str | Path, *, static=None, grf=None, external_loads=None,
+                       mass_kg=None, out_dir=None, dof=38, plots=False):
+    """As :func:`analyze_file`; returns ``(AnalysisResult, wall seconds, CPU seconds)``
+    (this process's CPU time, ``time.process_time``)."""
     from gaitlab.analysis.analyze import analyze
     from gaitlab.jobs import run_job
 
     settings = settings_for(static=static, grf=grf, external_loads=external_loads,
                             mass_kg=mass_kg, out_dir=out_dir, dof=dof, plots=plots)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         result = run_job(analyze(Path(path), settings))
     except TypeError:  # an analyze() that takes a Capture only
@@ -45,7 +55,7 @@ def analyze_file(path: str | Path, *, static=None, grf=None, external_loads=None
 
         capture = read_capture(path, grf=grf, external_loads=external_loads)
         result = run_job(analyze(capture, settings))
-    return result, time.perf_counter() - t0
+    return result, time.perf_counter() - t0, time.process_time() - c0
 
 
 def has_torques(result) -> bool:
@@ -75,9 +85,10 @@ if __name__ == "__main__":
         # the modules the analysis imports on first use, loaded by a short analysis first
         # (start-up, not the analysis of the long capture)
         _, warm_s = analyze_file(warm.pop("path"), **warm)
-    result, seconds = analyze_file(args.pop("path"), **args)
+    result, seconds, analysis_cpu = analyze_file_timed(args.pop("path"), **args)
     print(json.dumps({
         "seconds": seconds,
+        "analysis_cpu_seconds": analysis_cpu,
         "cpu_seconds": time.process_time() - c_start,
         "import_seconds": t_imported - t_start,
         "warm_up_seconds": warm_s,

@@ -68,6 +68,9 @@ def _dynamics(bm, skeleton, q, rots):
     """The timed work: support -> GRF from kinematics -> Newton-Euler -> generalized forces."""
     from gaitlab.dynamics import detect_support, estimate_grf, inverse_dynamics
 
+    # A fresh BodyMotion of the same arrays: what it caches (its stacked segment arrays,
+    # centre of mass) is computed in every timed run, as it is once per analysis.
+    bm = dataclasses.replace(bm)
     support = detect_support(bm)
     estimate = estimate_grf(bm, support)
     loads = inverse_dynamics(bm, estimate)

@@ -17,7 +17,9 @@ imports on first use (``--cold``: none):
 reading, calibration, kinematics, support, ground reactions from kinematics, inverse
 dynamics (estimated and measured), body mass from the plates, the written files (PNG
 plots left out).  Printed: the analysis' time (measured inside the child, from reading
-the files to the last file written; interpreter start-up and imports apart) and the
+the files to the last file written; interpreter start-up and imports apart), in process
+CPU time as the other benchmarks (wall-clock alongside: on a shared machine it counts
+the time spent waiting for a processor too), and the
 child's peak resident memory (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss``), against
 the targets: under 10 s and under 2 GB.
 """
@@ -177,21 +179,23 @@ def main() -> int:
     if stages:
         print("  stages (timings_s): " + ", ".join(f"{k} {v:.2f} s" for k, v in stages.items()))
     warm = out.get("warm_up_seconds")
-    print(f"  time, reading to last file written: {out['seconds']:.2f} s "
-          f"({out['seconds'] / out['frames'] * 1e6:.1f} us/frame); the child in all "
+    cpu = out.get("analysis_cpu_seconds", out["seconds"])
+    print(f"  time, reading to last file written: {cpu:.2f} s of process CPU time "
+          f"[{out['seconds']:.2f} s wall-clock] ({cpu / out['frames'] * 1e6:.1f} us/frame); "
+          f"the child in all "
           f"{child_wall:.2f} s: interpreter start-up and imports {out['import_seconds']:.2f} s"
           + (f", warm-up analysis of {C.WALK_TRC.name} (first-use imports) {warm:.2f} s"
              if warm is not None else ""))
     print(f"  peak memory (child's max RSS): {peak_mb:,.0f} MB "
           f"(after imports: {out['rss_after_imports_mb']:,.0f} MB)")
     print()
-    ok_t = out["seconds"] < TARGET_S
+    ok_t = cpu < TARGET_S
     ok_m = peak_mb < TARGET_MB
-    print(f"time {out['seconds']:.2f} s vs target < {TARGET_S:g} s: "
+    print(f"time {cpu:.2f} s CPU [{out['seconds']:.2f} s wall] vs target < {TARGET_S:g} s: "
           f"{'meets' if ok_t else 'ABOVE'}")
     print(f"peak memory {peak_mb:,.0f} MB vs target < {TARGET_MB:,.0f} MB: "
           f"{'meets' if ok_m else 'ABOVE'}")
-    print(json.dumps({"frames": out["frames"], "seconds": out["seconds"],
+    print(json.dumps({"frames": out["frames"], "cpu_seconds": cpu, "seconds": out["seconds"],
                       "child_wall_s": child_wall, "peak_rss_mb": peak_mb,
                       "timings_s": stages}))
     return 0

@@ -22,7 +22,6 @@ gender, static calibration, joint widths) is listed in ``model.json["assumptions
 
 from __future__ import annotations
 
-import json
 import time as time_module
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -33,9 +32,8 @@ import numpy as np
 from gaitlab import __version__
 from gaitlab.capture.model import Capture, LabFrame, Markers
 from gaitlab.errors import CaptureReadError, GaitlabError, ParameterError
-from gaitlab.io.opensim_writer import atomic_write_text, write_motion
+from gaitlab.io.opensim_writer import atomic_batch, atomic_write_text, json_document, write_motion
 from gaitlab.jobs import Job, Progress
-from gaitlab.json_ready import json_ready
 from gaitlab.kinematics import derivatives
 from gaitlab.kinematics.filtering import DEFAULT_CUTOFF_HZ, FilterReport, lowpass
 from gaitlab.kinematics.gaps import DEFAULT_MAX_GAP_S, GapReport, fill_gaps
@@ -516,8 +514,18 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         plates = capture.canonical_plates() if capture.force_plates else ()
         bm = motion(body)
         support = detect_support(bm)
+        # The measured reactions on the feet, for the plates' mass and the lab inverse
+        # dynamics alike (they depend on the frames and the feet, not on the masses).
+        measured_feet = None
+        if plates:
+            from gaitlab.dynamics.lab_inverse_dynamics import plates_to_feet
+
+            try:
+                measured_feet = plates_to_feet(bm, plates)
+            except ParameterError:
+                measured_feet = None  # said by the mass attempts and the lab dynamics
         if settings.mass_kg is None and plates:
-            plate_mass = mass_from_plates(bm, support, plates)
+            plate_mass = mass_from_plates(bm, support, plates, measured_feet)
             if plate_mass.mass_kg is not None:
                 reason = plate_mass.estimate.reason
                 was = subject
@@ -535,7 +543,9 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         yield Progress(0.7, "ground reactions and inverse dynamics")
         dyn = run_dynamics(bm, support, ja.skeleton, ja.q, rots, plates,
                            distribution=settings.distribution,
-                           plate_cutoff_hz=settings.plate_cutoff_hz)
+                           plate_cutoff_hz=settings.plate_cutoff_hz,
+                           measured_feet=(measured_feet if settings.plate_cutoff_hz is None
+                                          else None))
         t_dyn = time_module.perf_counter() - clock
     assumptions[subject_notes_at:subject_notes_at] = list(subject.notes)
     timings["model"] = t_model
@@ -609,21 +619,22 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         except OSError as exc:
             raise ParameterError("out", str(out), f"a writable folder ({exc.strerror})") \
                 from None
-        mot = write_motion(
-            out / "joint_angles.mot", time[keep], table, name="joint_angles",
-            comments=[f"gaitlab {__version__} joint angles of {Path(source).name}",
-                      f"structure {settings.dof} dofs, marker set {ms.name}",
-                      "Units are S.I. units (second, meters, Newtons, ...)",
-                      "Angles are in degrees."])
-        files["joint_angles.mot"] = str(mot)
-        atomic_write_text(out / "model.json",
-                          json.dumps(json_ready(model), indent=1, allow_nan=False) + "\n")
-        files["model.json"] = str(out / "model.json")
-        if dyn is not None:
-            from gaitlab.analysis.report import write_dynamics_files
+        # The files are synced and renamed into place together (one folder sync).
+        with atomic_batch():
+            mot = write_motion(
+                out / "joint_angles.mot", time[keep], table, name="joint_angles",
+                comments=[f"gaitlab {__version__} joint angles of {Path(source).name}",
+                          f"structure {settings.dof} dofs, marker set {ms.name}",
+                          "Units are S.I. units (second, meters, Newtons, ...)",
+                          "Angles are in degrees."])
+            files["joint_angles.mot"] = str(mot)
+            atomic_write_text(out / "model.json", json_document(model) + "\n")
+            files["model.json"] = str(out / "model.json")
+            if dyn is not None:
+                from gaitlab.analysis.report import write_dynamics_files
 
-            files.update(write_dynamics_files(out, dyn, time, keep, lab, columns, source,
-                                              settings, assumptions))
+                files.update(write_dynamics_files(out, dyn, time, keep, lab, columns, source,
+                                                  settings, assumptions))
         timings["write"] = time_module.perf_counter() - clock
     if dyn is not None:
         from gaitlab.analysis.report import dynamics_summary
@@ -633,7 +644,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         if settings.out_dir is not None:
             summary["files"] = sorted(set(summary["files"]) | {"summary.json"})
             atomic_write_text(Path(settings.out_dir) / "summary.json",
-                              json.dumps(json_ready(summary), indent=1, allow_nan=False) + "\n")
+                              json_document(summary) + "\n")
             files["summary.json"] = str(Path(settings.out_dir) / "summary.json")
     yield Progress(1.0, "done")
     return AnalysisResult(

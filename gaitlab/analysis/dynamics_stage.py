@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from gaitlab.analysis.generalized_forces import generalized_forces
+from gaitlab.analysis.generalized_forces import dof_axes, generalized_forces
 from gaitlab.capture.model import ForcePlate
 from gaitlab.dynamics import (
     BodyMotion,
@@ -125,19 +125,32 @@ def every_contact_measured(support: SupportPhases, measured_force: dict[str, np.
 
 def _inside_plate(plate: ForcePlate, points: np.ndarray) -> np.ndarray:
     """Whether floor points ``(n, 3)`` lie over the plate's top surface (corners known)."""
+    return _inside(_plate_rectangle(plate), points)
+
+
+def _plate_rectangle(plate: ForcePlate):
+    """The plate's top rectangle ``(centre, unit u, unit v, |u|, |v|)``, None when its
+    corners are unknown or degenerate."""
     c = np.asarray(plate.corners, float)
     if not np.isfinite(c).all():
-        return np.zeros(points.shape[0], dtype=bool)
+        return None
     centre = c.mean(axis=0)
     u = c[1] - c[0]
     v = c[3] - c[0]
     lu, lv = np.linalg.norm(u), np.linalg.norm(v)
     if lu < 1e-6 or lv < 1e-6:
+        return None
+    return centre, u / lu, v / lv, lu, lv
+
+
+def _inside(rect, points: np.ndarray) -> np.ndarray:
+    if rect is None:
         return np.zeros(points.shape[0], dtype=bool)
+    centre, uu, vv, lu, lv = rect
     d = points - centre
     with np.errstate(invalid="ignore"):
-        a = np.abs(d @ (u / lu)) <= 0.5 * lu
-        b = np.abs(d @ (v / lv)) <= 0.5 * lv
+        a = np.abs(d @ uu) <= 0.5 * lu
+        b = np.abs(d @ vv) <= 0.5 * lv
     return a & b
 
 
@@ -150,22 +163,34 @@ def _stretches(body: BodyMotion, support: SupportPhases, estimate: GrfEstimate,
     by_name = {p.name: p for p in plates}
     rp = {r.name: r for r in lab.plates}
     out, frames = [], {s: np.zeros(n, dtype=bool) for s in SIDES}
+    force = {s: estimate.force(s) for s in SIDES}
+    rects = {name: _plate_rectangle(p) for name, p in by_name.items()}
+    # Each stretch is compared on the frames of its time span only (a long capture has
+    # hundreds of stretches: masks over the whole capture would make this quadratic).
+    # Times out of order fall back to the whole capture.
+    ordered = bool(np.all(np.diff(t) >= 0))
     for a in lab.assignments:
         if a.side is None or a.plate not in rp:
             continue
         res = rp[a.plate]
-        sel = (t >= a.start_s - 1e-9) & (t <= a.stop_s + 1e-9) & res.loaded
+        if ordered:
+            i0 = int(np.searchsorted(t, a.start_s - 1e-9, side="left"))
+            i1 = int(np.searchsorted(t, a.stop_s + 1e-9, side="right"))
+        else:
+            i0, i1 = 0, n
+        span = slice(i0, i1)
+        ts = t[span]
+        sel = (ts >= a.start_s - 1e-9) & (ts <= a.stop_s + 1e-9) & res.loaded[span]
         other = "left" if a.side == "right" else "right"
-        pt = estimate.supports[other].point
-        both = support.contact[other] & _inside_plate(by_name[a.plate], pt)
+        pt = estimate.supports[other].point[span]
+        both = support.contact[other][span] & _inside(rects[a.plate], pt)
         sel &= ~both
         if sel.sum() < 3:
             continue
-        meas = res.force
-        cmp_ = compare_forces(estimate.force(a.side), meas, sel, body.rate_hz, mass,
+        cmp_ = compare_forces(force[a.side][span], res.force[span], sel, body.rate_hz, mass,
                               side=a.side, what=f"plate {a.plate}, loaded by the {a.side} foot")
         out.append(PlateStretch(a.plate, a.side, a.start_s, a.stop_s, a.distance_m, cmp_))
-        frames[a.side] |= sel
+        frames[a.side][span] |= sel
     return tuple(out), frames
 
 
@@ -211,12 +236,15 @@ def run_dynamics(
     *,
     distribution="smooth_transition",
     plate_cutoff_hz: float | None = None,
+    measured_feet: tuple | None = None,
 ) -> DynamicsResult:
     """The dynamics of one analysed motion (see the module).
 
     plates: canonical frame (:meth:`Capture.canonical_plates`), possibly empty.
     plate_cutoff_hz: low-pass cutoff of the measured reactions (None: only an anti-alias
-    filter at 0.4 x the frame rate, i.e. the reactions as measured).
+    filter at 0.4 x the frame rate, i.e. the reactions as measured).  measured_feet:
+    ``plates_to_feet(body, plates, plate_cutoff_hz)`` when the caller computed it already
+    (the body mass from the plates needs it too).
     """
     mass = body.total_mass_kg
     notes: list[str] = []
@@ -230,7 +258,8 @@ def run_dynamics(
         support = replace(support, floor_z=floor)
     estimate = estimate_grf(body, support, distribution)
     loads = inverse_dynamics(body, estimate)
-    gen = generalized_forces(skeleton, q, loads, segment_rotation)
+    axes = dof_axes(skeleton, q)  # the same for both loads
+    gen = generalized_forces(skeleton, q, loads, segment_rotation, axes)
     speed = walking_speed(body, support)
     validity = tuple(gait_validity(support, {s: estimate.force(s)[:, 2] for s in SIDES},
                                    mass, speed))
@@ -240,9 +269,9 @@ def run_dynamics(
         speed_m_s=speed)
     if not plates:
         return DynamicsResult(**kwargs, notes=tuple(notes))
-    lab = lab_inverse_dynamics(body, plates, cutoff_hz=plate_cutoff_hz)
+    lab = lab_inverse_dynamics(body, plates, cutoff_hz=plate_cutoff_hz, feet=measured_feet)
     notes.extend(lab.notes)
-    gen_m = generalized_forces(skeleton, q, lab.loads, segment_rotation)
+    gen_m = generalized_forces(skeleton, q, lab.loads, segment_rotation, axes)
     measured = {s: lab.grf[s].force for s in SIDES}
     frames: dict[str, np.ndarray]
     per_foot: dict[str, ForceComparison] = {}

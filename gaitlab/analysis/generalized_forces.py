@@ -24,9 +24,14 @@ those coordinates would have at zero angles (the parent's rest frame z, x, y).
 
 from __future__ import annotations
 
+import math
+import weakref
+
 import numpy as np
+from numba import njit
 
 from gaitlab.dynamics.newton_euler import JointLoads
+from gaitlab.model._soa import rows_times
 from gaitlab.model.skeleton import OPENSIM_GROUND, TOPOLOGY, Skeleton, kk_transform
 
 __all__ = ["dof_axes", "generalized_forces", "ROOT_COLUMNS", "column_name"]
@@ -47,30 +52,90 @@ def dof_axes(skeleton: Skeleton, q: np.ndarray) -> dict[str, np.ndarray]:
     """The lab-axis direction ``(n, 3)`` of every DH joint variable of ``skeleton``.
 
     Revolute variables: the rotation axis; prismatic: the translation axis.  Keys are the
-    skeleton's coordinate names (``hip_r.rz``, ``root.tx``...).  Computed as
-    :meth:`Skeleton.forward_kinematics` does (one matrix product per DH frame for all
-    frames at once); the variable of a frame turns about, or slides along, its own z.
+    skeleton's coordinate names (``hip_r.rz``, ``root.tx``...).  The DH frames are chained
+    as :meth:`Skeleton.forward_kinematics` does (each frame's constant rotation from the
+    skeleton's cache, then the turn about its own z by its variable); the variable of a
+    frame turns about, or slides along, its own z.  One compiled loop over the frames
+    (:func:`_axes_kernel`): in numpy each DH frame cost a dozen calls, ~1 ms a capture
+    however short, and ~200 MB of rotations on a 10-minute one.
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    n = q.shape[0]
-    rot_w: list[np.ndarray] = []
-    axes: dict[str, np.ndarray] = {}
-    for f in skeleton.frames:
-        r0 = kk_transform(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)[:3, :3]
-        if f.antecedent < 0:
-            r = np.broadcast_to(r0, (n, 3, 3)).copy()
-        else:
-            r = (rot_w[f.antecedent].reshape(-1, 3) @ r0).reshape(n, 3, 3)
-        if f.coordinate is not None:
-            if f.sigma == 0:
-                v = q[:, f.coordinate]
-                c, s = np.cos(v)[:, None], np.sin(v)[:, None]
-                x, y = r[:, :, 0].copy(), r[:, :, 1].copy()
-                r[:, :, 0] = c * x + s * y
-                r[:, :, 1] = c * y - s * x
-            axes[skeleton.coordinates[f.coordinate]] = r[:, :, 2].copy()
-        rot_w.append(r)
-    return axes
+    constant, antecedent, coordinate, revolute, slot, names = _plan(skeleton)
+    out = np.empty((len(names), q.shape[0], 3))
+    _axes_kernel(constant, antecedent, coordinate, revolute, slot,
+                 np.ascontiguousarray(q), out)
+    return {name: out[k] for k, name in enumerate(names)}
+
+
+_PLANS: dict[int, tuple] = {}
+
+
+def _plan(skeleton: Skeleton) -> tuple:
+    """The DH chain as the kernel's arrays, built once per skeleton (held while it lives)."""
+    key = id(skeleton)
+    held = _PLANS.get(key)
+    if held is not None and held[0]() is skeleton:
+        return held[1]
+    frames = skeleton.frames
+    constant = np.ascontiguousarray(np.stack(_constant_rotations(skeleton)), dtype=float)
+    antecedent = np.array([f.antecedent for f in frames], dtype=np.int64)
+    coordinate = np.array([-1 if f.coordinate is None else f.coordinate for f in frames],
+                          dtype=np.int64)
+    revolute = np.array([f.coordinate is not None and f.sigma == 0 for f in frames])
+    slot = np.cumsum(coordinate >= 0) - 1
+    slot[coordinate < 0] = -1
+    names = tuple(skeleton.coordinates[f.coordinate] for f in frames
+                  if f.coordinate is not None)
+    plan = (constant, antecedent, coordinate, revolute, slot, names)
+    try:
+        ref = weakref.ref(skeleton, lambda _, k=key: _PLANS.pop(k, None))
+    except TypeError:  # not weak-referenceable: not cached
+        return plan
+    _PLANS[key] = (ref, plan)
+    return plan
+
+
+@njit(cache=True, error_model="numpy")
+def _axes_kernel(constant, antecedent, coordinate, revolute, slot, q, out):  # pragma: no cover
+    """Per frame of the capture: every DH frame's world rotation
+    ``R = R_antecedent @ constant`` (then turned about its z by its variable when it is
+    revolute); the z column of each variable's frame goes to ``out[slot]``."""
+    nf = constant.shape[0]
+    r = np.empty((nf, 3, 3))
+    for t in range(q.shape[0]):
+        for k in range(nf):
+            a = antecedent[k]
+            if a < 0:
+                for i in range(3):
+                    for j in range(3):
+                        r[k, i, j] = constant[k, i, j]
+            else:
+                for i in range(3):
+                    for j in range(3):
+                        r[k, i, j] = (r[a, i, 0] * constant[k, 0, j]
+                                      + r[a, i, 1] * constant[k, 1, j]
+                                      + r[a, i, 2] * constant[k, 2, j])
+            if revolute[k]:
+                v = q[t, coordinate[k]]
+                c = math.cos(v)
+                s = math.sin(v)
+                for i in range(3):
+                    x = r[k, i, 0]
+                    y = r[k, i, 1]
+                    r[k, i, 0] = c * x + s * y
+                    r[k, i, 1] = c * y - s * x
+            if slot[k] >= 0:
+                for i in range(3):
+                    out[slot[k], t, i] = r[k, i, 2]
+
+
+def _constant_rotations(skeleton: Skeleton) -> list[np.ndarray]:
+    """Each DH frame's constant rotation (the skeleton's cached ones when it has them)."""
+    parts = getattr(skeleton, "_constant_parts", None)
+    if parts is not None and len(parts) == len(skeleton.frames):
+        return [r0 for r0, _ in parts]
+    return [kk_transform(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)[:3, :3]
+            for f in skeleton.frames]
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -82,6 +147,7 @@ def generalized_forces(
     q: np.ndarray,
     loads: JointLoads,
     segment_rotation: dict[str, np.ndarray],
+    axes: dict[str, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
     """OpenSim-named generalized forces ``name -> (n,)`` (N·m, root translations N).
 
@@ -96,7 +162,7 @@ def generalized_forces(
     res_m, res_f = loads.residual_moment, loads.residual_force
     for name, coord in zip(ROOT_COLUMNS[:3], ("root.rz", "root.rx", "root.ry"), strict=True):
         out[name] = _dot(res_m, axes[coord])
-    ground = res_f @ OPENSIM_GROUND  # components along OpenSim's ground x, y, z
+    ground = rows_times(res_f, OPENSIM_GROUND)  # components along OpenSim's ground x, y, z
     for k, name in enumerate(ROOT_COLUMNS[3:]):
         out[name] = ground[:, k]
     by_name = {j.name: j for j in skeleton.joints}
@@ -116,7 +182,7 @@ def generalized_forces(
         elif count:
             # Riding: the coordinates are zero, their axes the parent's rest frame z, x, y.
             parent = segment_rotation[spec.parent]
-            rest = (parent.reshape(-1, 3) @ joint.rest).reshape(parent.shape)
+            rest = rows_times(parent.reshape(-1, 3), joint.rest).reshape(parent.shape)
             for k, col in zip(range(count), (2, 0, 1), strict=False):
                 out[column_name(spec.coordinates[k])] = signs[k] * _dot(tau, rest[:, :, col])
     return out

@@ -73,13 +73,16 @@ def _covered(support: SupportPhases, on_plate: dict[str, np.ndarray]) -> np.ndar
 
 
 def mass_from_plates(body: BodyMotion, support: SupportPhases,
-                     plates: Sequence[ForcePlate]) -> PlateMass:
-    """The plates' body mass (see the module): whole cycles first, then stances."""
+                     plates: Sequence[ForcePlate], feet: tuple | None = None) -> PlateMass:
+    """The plates' body mass (see the module): whole cycles first, then stances.
+
+    feet: ``plates_to_feet(body, plates)`` when the caller has it already.
+    """
     attempts: list[tuple[str, BodyMassEstimate]] = []
     if not plates:
         return PlateMass(None, ())
     try:
-        grf, _, _, _ = plates_to_feet(body, plates)
+        grf, _, _, _ = feet if feet is not None else plates_to_feet(body, plates)
     except ParameterError as exc:
         attempts.append(("plates", BodyMassEstimate(None, False, str(exc))))
         return PlateMass(None, tuple(attempts))

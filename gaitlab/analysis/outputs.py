@@ -44,11 +44,13 @@ _SUFFIX = {"right": "r", "left": "l"}
 
 def support_csv(time: np.ndarray, support: SupportPhases, keep: np.ndarray) -> str:
     """The text of ``support.csv`` for the kept frames."""
+    idx = np.flatnonzero(keep)
+    r = support.contact["right"].astype(int)[idx].tolist()  # Python scalars: no numpy
+    left = support.contact["left"].astype(int)[idx].tolist()  # scalar per value
+    t = np.asarray(time, dtype=float)[idx].tolist()
+    ph = np.asarray(support.phase)[idx].tolist()
     lines = ["time_s,right_contact,left_contact,phase"]
-    r = support.contact["right"].astype(int)
-    left = support.contact["left"].astype(int)
-    for i in np.flatnonzero(keep):
-        lines.append(f"{time[i]:.6f},{r[i]},{left[i]},{support.phase[i]}")
+    lines += [f"{a:.6f},{b},{c},{d}" for a, b, c, d in zip(t, r, left, ph, strict=True)]
     return "\n".join(lines) + "\n"
 
 

@@ -5,9 +5,14 @@ zero-phase low-pass filtering and resampling.  Frames first, vectorised over fra
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import sosfiltfilt
+from scipy.signal import sosfilt_zi, sosfiltfilt
 
 from gaitlab.kinematics.filtering import butterworth_sos
+
+try:  # the compiled cascade scipy's sosfilt runs (its Python wrapper costs ~0.1 ms a call)
+    from scipy.signal._sosfilt import _sosfilt
+except ImportError:  # pragma: no cover - another scipy layout: the public function
+    _sosfilt = None
 
 __all__ = [
     "runs",
@@ -19,6 +24,8 @@ __all__ = [
     "lowpass",
     "derivative",
     "resample",
+    "nanpercentile",
+    "nanmedian_columns",
 ]
 
 
@@ -116,9 +123,45 @@ def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4) -> 
     xf = fill_nan(x) if bad.any() else x
     still_bad = ~np.isfinite(xf)
     xf = np.where(still_bad, 0.0, xf)
-    y = sosfiltfilt(sos, xf, axis=0, padtype="odd", padlen=min(x.shape[0] - 1, 3 * 6 * order))
+    y = _filtfilt_odd(sos, xf, min(x.shape[0] - 1, 3 * 6 * order))
     y[bad] = np.nan
     return y
+
+
+def _filtfilt_odd(sos: np.ndarray, x: np.ndarray, edge: int) -> np.ndarray:
+    """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=edge)``, the same values.
+
+    The same steps as scipy's (odd extension, the steady-state initial conditions scaled
+    by the first sample, forwards, then backwards from the last output), with the
+    initial conditions cached and the signal's columns filtered as one C-ordered block.
+    """
+    if _sosfilt is None or edge < 1:
+        return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=edge)
+    shape = x.shape
+    flat = x.reshape(shape[0], -1)
+    zi = _zi_for(sos)
+    ext = np.concatenate((2 * flat[0:1] - flat[edge:0:-1], flat,
+                          2 * flat[-1:] - flat[-2:-(edge + 2):-1]), axis=0)
+    work = np.array(ext.T, dtype=float, order="C")  # (columns, samples), filtered in place
+    _sosfilt(sos, work, np.ascontiguousarray(zi[None] * work[:, 0, None, None]))
+    back = np.array(work[:, ::-1], order="C")
+    _sosfilt(sos, back, np.ascontiguousarray(zi[None] * back[:, 0, None, None]))
+    return back[:, ::-1][:, edge:-edge].T.reshape(shape)
+
+
+def _zi_for(sos: np.ndarray) -> np.ndarray:
+    """``sosfilt_zi(sos)``, cached by the design's bytes (it solves a linear system per
+    section, ~0.5 ms, and the dynamics ask for the same few designs)."""
+    key = sos.tobytes()
+    zi = _ZI.get(key)
+    if zi is None:
+        zi = sosfilt_zi(sos)
+        if len(_ZI) < 64:
+            _ZI[key] = zi
+    return zi
+
+
+_ZI: dict[bytes, np.ndarray] = {}
 
 
 def derivative(x: np.ndarray, rate_hz: float) -> np.ndarray:
@@ -158,3 +201,43 @@ def resample(
         out[:, j] = np.interp(tq, src_t, flat[:, j])
     out[outside] = np.nan
     return out.reshape((len(times),) + v.shape[1:])
+
+
+def nanpercentile(x: np.ndarray, q: float) -> float:
+    """``np.nanpercentile(x, q)`` of a 1-D array, the same value (NaN when all NaN).
+
+    ``np.nanpercentile`` removes the NaNs and takes ``np.percentile`` of the rest, through
+    a generic reduction that costs ~0.1 ms a call; this does the same two steps.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    nan = np.isnan(x)
+    if nan.any():
+        x = x[~nan]
+    n = x.size
+    if n == 0:
+        return float("nan")
+    # numpy's "linear" method: the virtual index (n - 1) q, its two neighbours'
+    # values by partition, and numpy's own interpolation formula (_lerp).
+    virtual = (n - 1) * (float(q) / 100)
+    below = float(np.floor(virtual))
+    if not 0.0 <= virtual < n - 1:
+        return float(np.percentile(x, q))
+    k = int(below)
+    part = np.partition(x, (k, k + 1))
+    a, b = float(part[k]), float(part[k + 1])
+    t = virtual - below
+    diff = b - a
+    return b - diff * (1 - t) if t >= 0.5 else a + diff * t
+
+
+def nanmedian_columns(x: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(x, axis=0)`` of an ``(n, k)`` array, the same values (NaN for a
+    column without a finite value), one ``np.median`` per column."""
+    x = np.asarray(x, dtype=float)
+    out = np.full(x.shape[1], np.nan)
+    nan = np.isnan(x)
+    for j in range(x.shape[1]):  # columns, not frames
+        col = x[:, j] if not nan[:, j].any() else x[~nan[:, j], j]
+        if col.size:
+            out[j] = np.median(col)
+    return out

@@ -104,7 +104,13 @@ def _cycle_window(events, side_filter=None, covered=None, time=None):
 
     covered (with time): ``(n,)`` bool, the frames where every contact is measured; the
     span must lie in one run of them (otherwise the first and last strikes are used).
+    Ties go to the earliest span (right foot first).
     """
+    bad_t = None
+    if covered is not None:
+        time = np.asarray(time, float)
+        covered = np.asarray(covered, bool)
+        bad_t = time[~covered]
     best = None
     for side in SIDES:
         if side_filter is not None and side != side_filter:
@@ -115,16 +121,35 @@ def _cycle_window(events, side_filter=None, covered=None, time=None):
         if covered is None:
             pairs = [(0, len(strikes) - 1)]
         else:
-            pairs = [(i, j) for i in range(len(strikes)) for j in range(i + 1, len(strikes))]
+            pairs = _covered_pairs(np.asarray(strikes, float), time, covered, bad_t)
         for i, j in pairs:
-            if covered is not None:
-                inside = (time >= strikes[i]) & (time <= strikes[j])
-                if not inside.any() or not covered[inside].all():
-                    continue
             cand = (j - i, strikes[j] - strikes[i], side, strikes[i], strikes[j])
             if best is None or cand[:2] > best[:2]:
                 best = cand
     return best
+
+
+def _covered_pairs(s: np.ndarray, time: np.ndarray, covered: np.ndarray,
+                   bad_t: np.ndarray) -> list[tuple[int, int]]:
+    """For each strike ``i``, the farthest later strike ``j`` such that the frames in
+    ``[s[i], s[j]]`` exist and are all covered (a longer span from ``i`` beats any
+    shorter one, so these are the only candidates)."""
+    if np.any(np.diff(s) < 0) or np.any(np.diff(time) < 0) or not np.isfinite(s).all():
+        # not in time order: every pair, each checked on the frames
+        out = []
+        for i in range(len(s)):
+            for j in range(i + 1, len(s)):
+                inside = (time >= s[i]) & (time <= s[j])
+                if inside.any() and covered[inside].all():
+                    out.append((i, j))
+        return out
+    # the first uncovered frame at or after each strike: the span must end before it
+    k = np.searchsorted(bad_t, s, side="left")
+    next_bad = np.append(bad_t, np.inf)[k]
+    j_max = np.searchsorted(s, next_bad, side="left") - 1
+    lo = np.searchsorted(time, s, side="left")
+    hi = np.searchsorted(time, s[np.maximum(j_max, 0)], side="right")
+    return [(i, int(j)) for i, j in enumerate(j_max) if j > i and hi[i] > lo[i]]
 
 
 def body_mass_from_plates(

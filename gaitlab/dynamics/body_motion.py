@@ -7,14 +7,93 @@ is ``(0, 0, -g)``.  Arrays are frames first.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-__all__ = ["GRAVITY", "SegmentMotion", "FootContactPoints", "BodyMotion"]
+__all__ = ["GRAVITY", "SegmentMotion", "FootContactPoints", "BodyMotion", "cross", "rotate",
+           "rotate_t", "nan_to_zero"]
 
 #: Gravitational acceleration, m/s², canonical frame (Z up).
 GRAVITY = np.array([0.0, 0.0, -9.81])
+# Frames per block of BodyMotion.stacked's computation.
+_BLOCK_FRAMES = 8192
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of vectors on the last axis (``(..., 3)``, broadcast), the same values.
+
+    ``np.cross`` moves axes and checks shapes on every call (~50-100 us on small
+    arrays); this is the same products and differences, component by component.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
+
+
+@njit(cache=True)
+def _moment_com(rot, inertia, w, dw, out):  # pragma: no cover - compiled
+    """``I w' + w x I w`` per segment and frame, ``I = R I_local R^T``, as
+    ``R (I_local (R^T v))`` -- the same sums of products, in the same order, as
+    :func:`rotate`, :func:`rotate_t` and :func:`cross`."""
+    for s in range(rot.shape[0]):
+        il = inertia[s]
+        for t in range(rot.shape[1]):
+            r = rot[s, t]
+            res = np.empty((2, 3))
+            for k in range(2):
+                v = w[s, t] if k == 0 else dw[s, t]
+                l0 = r[0, 0] * v[0] + r[1, 0] * v[1] + r[2, 0] * v[2]
+                l1 = r[0, 1] * v[0] + r[1, 1] * v[1] + r[2, 1] * v[2]
+                l2 = r[0, 2] * v[0] + r[1, 2] * v[1] + r[2, 2] * v[2]
+                m0 = il[0, 0] * l0 + il[0, 1] * l1 + il[0, 2] * l2
+                m1 = il[1, 0] * l0 + il[1, 1] * l1 + il[1, 2] * l2
+                m2 = il[2, 0] * l0 + il[2, 1] * l1 + il[2, 2] * l2
+                for i in range(3):
+                    res[k, i] = r[i, 0] * m0 + r[i, 1] * m1 + r[i, 2] * m2
+            a = w[s, t]
+            out[s, t, 0] = res[1, 0] + (a[1] * res[0, 2] - a[2] * res[0, 1])
+            out[s, t, 1] = res[1, 1] + (a[2] * res[0, 0] - a[0] * res[0, 2])
+            out[s, t, 2] = res[1, 2] + (a[0] * res[0, 1] - a[1] * res[0, 0])
+
+
+def nan_to_zero(x: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(x)`` (a float copy, NaN -> 0), the same values; its general path
+    (infinities to the largest floats) only when ``x`` holds an infinity."""
+    x = np.asarray(x, dtype=float)
+    nan = np.isnan(x)
+    y = np.where(nan, 0.0, x)
+    if np.isinf(y).any():
+        return np.nan_to_num(x)
+    return y
+
+
+def rotate(r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``r @ v`` for matrices ``(..., 3, 3)`` and vectors ``(..., 3)`` (broadcast), as
+    sums of products of components (a stack of small ``matmul`` or ``einsum`` products
+    costs far more per vector)."""
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    out = np.empty(np.broadcast_shapes(r.shape[:-1], v.shape))
+    for i in range(3):
+        out[..., i] = r[..., i, 0] * v0 + r[..., i, 1] * v1 + r[..., i, 2] * v2
+    return out
+
+
+def rotate_t(r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``r^T @ v`` (a lab vector in the axes of the columns of ``r``), as :func:`rotate`."""
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    out = np.empty(np.broadcast_shapes(r.shape[:-1], v.shape))
+    for i in range(3):
+        out[..., i] = r[..., 0, i] * v0 + r[..., 1, i] * v1 + r[..., 2, i] * v2
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,9 +185,46 @@ class BodyMotion:
 
     def centre_of_mass(self) -> np.ndarray:
         """Whole-body centre of mass, ``(n, 3)`` m."""
+        return self._centre_of_mass.copy()
+
+    @functools.cached_property
+    def _centre_of_mass(self) -> np.ndarray:
         m = np.array([s.mass_kg for s in self.segments])
         c = np.stack([s.com for s in self.segments])
         return np.einsum("s,sni->ni", m, c) / m.sum()
+
+    @functools.cached_property
+    def stacked(self) -> dict[str, np.ndarray]:
+        """Per-segment arrays stacked segments first, in ``segments`` order (computed once
+        per motion; read-only): ``mass (S,)``, ``com (S, n, 3)`` m, and the point-free
+        part of each segment's dynamic wrench (see :mod:`gaitlab.dynamics.newton_euler`):
+        ``force`` ``m (a - g)`` N and ``moment_com`` ``I w' + w x I w`` N·m about its own
+        centre of mass, ``(S, n, 3)``.
+        """
+        segs = self.segments
+        n = self.n_frames
+        mass = np.array([s.mass_kg for s in segs], dtype=float)
+        inertia = np.ascontiguousarray(np.stack([np.asarray(s.inertia_local, float)
+                                                 for s in segs]))
+        com = np.stack([s.com for s in segs])
+        force = np.empty(com.shape)
+        moment = np.empty(com.shape)
+        # In blocks of frames: the temporaries (rotations, both velocities) stay small
+        # on a long capture.
+        for a in range(0, max(n, 1), _BLOCK_FRAMES):
+            b = min(n, a + _BLOCK_FRAMES)
+            acc = np.stack([s.com_acceleration[a:b] for s in segs])
+            force[:, a:b] = mass[:, None, None] * (acc - GRAVITY)
+            rot = np.stack([s.rotation[a:b] for s in segs])
+            w = np.stack([s.angular_velocity[a:b] for s in segs])
+            dw = np.stack([s.angular_acceleration[a:b] for s in segs])
+            block = np.empty(w.shape)  # contiguous: one compiled variant
+            _moment_com(rot, inertia, w, dw, block)
+            moment[:, a:b] = block
+        out = {"mass": mass, "com": com, "force": force, "moment_com": moment}
+        for v in out.values():
+            v.setflags(write=False)
+        return out
 
     def centre_of_mass_acceleration(self) -> np.ndarray:
         """Whole-body centre-of-mass acceleration, ``(n, 3)`` m/s²."""

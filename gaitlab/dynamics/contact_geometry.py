@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitlab.dynamics.body_motion import BodyMotion, FootContactPoints
+from gaitlab.dynamics.body_motion import BodyMotion, FootContactPoints, cross, nan_to_zero
 from gaitlab.dynamics.support import SIDES, SupportPhases
 
 __all__ = ["FootSupport", "foot_supports", "REAR_LANDMARKS"]
@@ -104,7 +104,7 @@ def foot_supports(body: BodyMotion, support: SupportPhases) -> dict[str, FootSup
             lc = {k: contact for k in foot.points}
         names = [k for k in lc if k in foot.points]
         u = _long_axis(foot, n)
-        v = np.cross(np.array([0.0, 0.0, 1.0]), u)
+        v = cross(np.array([0.0, 0.0, 1.0]), u)
         if names:
             pts = np.stack([np.asarray(foot.points[k], float) for k in names], axis=1)  # (n,k,3)
             on = np.stack([lc[k] for k in names], axis=1) & np.isfinite(pts).all(axis=2)
@@ -116,12 +116,13 @@ def foot_supports(body: BodyMotion, support: SupportPhases) -> dict[str, FootSup
         w = on.astype(float)
         cnt = w.sum(axis=1)
         has = contact & (cnt > 0)
+        pts0 = nan_to_zero(pts)
         with np.errstate(invalid="ignore", divide="ignore"):
-            point = np.einsum("nk,nki->ni", w, np.nan_to_num(pts)) / cnt[:, None]
+            point = np.einsum("nk,nki->ni", w, pts0) / cnt[:, None]
         point[~has] = np.nan
         # Rectangle bounds in the foot's (u, v) axes over the grounded landmarks.
-        pu = np.einsum("nki,ni->nk", np.nan_to_num(pts), u)
-        pv = np.einsum("nki,ni->nk", np.nan_to_num(pts), v)
+        pu = np.einsum("nki,ni->nk", pts0, u)
+        pv = np.einsum("nki,ni->nk", pts0, v)
         big = 1e9
         umin = np.min(np.where(on, pu, big), axis=1)
         umax = np.max(np.where(on, pu, -big), axis=1)

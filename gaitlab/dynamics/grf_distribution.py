@@ -55,7 +55,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from gaitlab.dynamics._signal import runs
-from gaitlab.dynamics.body_motion import GRAVITY, BodyMotion
+from gaitlab.dynamics.body_motion import GRAVITY, BodyMotion, cross, nan_to_zero
 from gaitlab.dynamics.contact_geometry import FootSupport, foot_supports
 from gaitlab.dynamics.newton_euler import whole_body_wrench
 from gaitlab.dynamics.support import SIDES, SupportPhases
@@ -368,12 +368,12 @@ def _balance_cops(problem: DistributionProblem, forces: dict[str, np.ndarray],
     x0 = np.zeros((n, 6))
     winv = np.zeros((n, 6))
     for k, side in enumerate(SIDES):
-        fk = np.nan_to_num(forces[side])
+        fk = nan_to_zero(forces[side])
         on = problem.contact(side)
         # (c - G) x F with c = (cx, cy, z0): the part at cx = cy = 0 goes to b.
         p0 = np.zeros((n, 3))
         p0[:, 2] = z0
-        b -= np.where(on[:, None], np.cross(p0 - g, fk), 0.0)
+        b -= np.where(on[:, None], cross(p0 - g, fk), 0.0)
         a[:, 1, 2 * k] = -fk[:, 2]
         a[:, 2, 2 * k] = fk[:, 1]
         a[:, 0, 2 * k + 1] = fk[:, 2]
@@ -441,11 +441,11 @@ class MethodMinimumNorm:
         # d = O1 - O2 and r = M - GO2 x F - d x F/2; its minimum-norm least-squares
         # solution is y = -(d x r) / |d|^2 (the pseudo-inverse of [d]x is -[d]x/|d|^2).
         d = o1 - o2
-        r = problem.total_moment[ds] - np.cross(o2 - g, f) - np.cross(d, 0.5 * f)
+        r = problem.total_moment[ds] - cross(o2 - g, f) - cross(d, 0.5 * f)
         dd = np.einsum("ni,ni->n", d, d)
         y = np.zeros_like(f)
         ok = dd > 1e-8
-        y[ok] = -np.cross(d[ok], r[ok]) / dd[ok, None]
+        y[ok] = -cross(d[ok], r[ok]) / dd[ok, None]
         split = {"right": 0.5 * f + y, "left": 0.5 * f - y}
         for side, o in (("right", o1), ("left", o2)):
             gr = out[side]
@@ -548,7 +548,7 @@ class ConstrainedLeastSquares:
         for s in SIDES:
             r = problem.feet[s].vertices() - g_all[:, None, :]  # (n, 4, 3)
             cf = np.broadcast_to(gen[None, None], (n, 4, 4, 3))
-            cm = np.cross(r[:, :, None, :], cf)  # (n, 4, 4, 3)
+            cm = cross(r[:, :, None, :], cf)  # (n, 4, 4, 3)
             cols_f[s] = cf.reshape(n, 16, 3).transpose(0, 2, 1)  # (n, 3, 16)
             cols_m[s] = cm.reshape(n, 16, 3).transpose(0, 2, 1)
             usable[s] = problem.contact(s) & np.isfinite(r).all(axis=(1, 2))

@@ -36,7 +36,7 @@ import numpy as np
 
 from gaitlab.capture.model import ForcePlate
 from gaitlab.dynamics._signal import resample, runs
-from gaitlab.dynamics.body_motion import BodyMotion
+from gaitlab.dynamics.body_motion import BodyMotion, cross
 from gaitlab.dynamics.newton_euler import JointLoads, inverse_dynamics
 from gaitlab.dynamics.support import SIDES
 from gaitlab.dynamics.wrench import GroundReaction
@@ -160,7 +160,7 @@ def resample_plate(
             f[:, 2] > plate.threshold_n)
     # Unloaded samples are plate noise: no force, no moment (the CoP is undefined there).
     f = np.where(loaded[:, None], f, 0.0)
-    m = np.where(loaded[:, None], np.cross(np.nan_to_num(cop - point), f) + np.nan_to_num(free),
+    m = np.where(loaded[:, None], cross(np.nan_to_num(cop - point), f) + np.nan_to_num(free),
                  0.0)
     nyquist_cut = 0.4 * kinematics_rate_hz
     fc = nyquist_cut if cutoff_hz is None else min(cutoff_hz, nyquist_cut)
@@ -230,7 +230,7 @@ def plates_to_feet(
                     continue
             assignments.append(PlateAssignment(rp.name, side, t0, t1, dist, by))
             force[side][sl] += rp.force[sl]
-            moment[side][sl] += rp.moment[sl] + np.cross(rp.point[sl], rp.force[sl])
+            moment[side][sl] += rp.moment[sl] + cross(rp.point[sl], rp.force[sl])
             zsum[side][sl] += rp.surface_z * rp.force[sl, 2]
         for s in SIDES:  # frames the plates do not cover are unknown, not unloaded
             force[s][nan] = np.nan
@@ -272,18 +272,22 @@ def plate_contacts(
     m = max(p.n_samples for p in plates)
     out = {s: np.zeros(m, dtype=bool) for s in SIDES}
     by_name = {p.name: p for p in plates}
+    t = start + np.arange(m) / rate  # increasing: each window is one slice of it
+    loaded: dict[str, np.ndarray] = {}
+    # The stretch was found at the kinematics' rate: widen it by one frame each side.
+    pad = 1.0 / rate + 0.05
     for a in assignments:
-        if a.side is None:
+        if a.side is None or not (np.isfinite(a.start_s) and np.isfinite(a.stop_s)):
             continue
-        p = by_name[a.plate]
-        loaded = np.zeros(m, dtype=bool)
-        with np.errstate(invalid="ignore"):
-            loaded[: p.n_samples] = p.force[:, 2] > p.threshold_n
-        t = start + np.arange(m) / rate
-        # The stretch was found at the kinematics' rate: widen it by one frame each side.
-        pad = 1.0 / rate + 0.05
-        window = (t >= a.start_s - pad) & (t <= a.stop_s + pad)
-        out[a.side] |= loaded & window
+        if a.plate not in loaded:
+            p = by_name[a.plate]
+            lp = np.zeros(m, dtype=bool)
+            with np.errstate(invalid="ignore"):
+                lp[: p.n_samples] = p.force[:, 2] > p.threshold_n
+            loaded[a.plate] = lp
+        i0 = int(np.searchsorted(t, a.start_s - pad, side="left"))
+        i1 = int(np.searchsorted(t, a.stop_s + pad, side="right"))
+        out[a.side][i0:i1] |= loaded[a.plate][i0:i1]
     return out, rate, start
 
 
@@ -339,14 +343,20 @@ def lab_inverse_dynamics(
     *,
     cutoff_hz: float | None = None,
     max_distance_m: float = 0.25,
+    feet: tuple | None = None,
 ) -> LabIDResult:
     """Standard lab inverse dynamics from measured plates (canonical frame), see module.
 
     ``cutoff_hz``: the low-pass cutoff for the plate signals (default 0.4 x the
     kinematics' frame rate, an anti-alias filter only; pass the kinematics' own cutoff to
-    filter both alike).
+    filter both alike).  feet: what :func:`plates_to_feet` returned for these plates,
+    the same frames and feet and these ``cutoff_hz`` and ``max_distance_m``, when the
+    caller already has it (it is not computed again).
     """
-    grf, res, assignments, notes = plates_to_feet(body, plates, cutoff_hz, max_distance_m)
+    if feet is None:
+        feet = plates_to_feet(body, plates, cutoff_hz, max_distance_m)
+    grf, res, assignments, notes = feet
+    notes = list(notes)
     loads = inverse_dynamics(body, grf)
     f_rms, f_max, good = _stats(loads.residual_force)
     m_rms, m_max, _ = _stats(loads.residual_moment)

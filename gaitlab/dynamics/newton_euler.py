@@ -33,12 +33,19 @@ Joint loads are reported as the force and torque the *parent* segment exerts on 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from gaitlab.dynamics.body_motion import GRAVITY, BodyMotion, SegmentMotion
+from gaitlab.dynamics.body_motion import (
+    BodyMotion,
+    SegmentMotion,
+    cross,
+    nan_to_zero,
+    rotate_t,
+)
 from gaitlab.dynamics.support import SupportPhases
 from gaitlab.dynamics.wrench import GroundReaction
 
@@ -59,8 +66,10 @@ class JointLoad:
 
     centre: ``(n, 3)`` m, the joint centre.
     force / torque: ``(n, 3)`` N and N·m (torque about the joint centre), lab axes.
+    parent_rotation / child_rotation: ``(n, 3, 3)``, the two segments' axes in lab axes.
     force_in_parent / torque_in_parent, force_in_child / torque_in_child: the same
-        vectors written in the parent's and in the child's segment axes.
+        vectors written in the parent's and in the child's segment axes (computed when
+        first asked for: an analysis writes only the lab-axis loads).
     """
 
     name: str
@@ -69,10 +78,24 @@ class JointLoad:
     centre: np.ndarray
     force: np.ndarray
     torque: np.ndarray
-    force_in_parent: np.ndarray
-    torque_in_parent: np.ndarray
-    force_in_child: np.ndarray
-    torque_in_child: np.ndarray
+    parent_rotation: np.ndarray
+    child_rotation: np.ndarray
+
+    @functools.cached_property
+    def force_in_parent(self) -> np.ndarray:
+        return _in_axes(self.parent_rotation, self.force)
+
+    @functools.cached_property
+    def torque_in_parent(self) -> np.ndarray:
+        return _in_axes(self.parent_rotation, self.torque)
+
+    @functools.cached_property
+    def force_in_child(self) -> np.ndarray:
+        return _in_axes(self.child_rotation, self.force)
+
+    @functools.cached_property
+    def torque_in_child(self) -> np.ndarray:
+        return _in_axes(self.child_rotation, self.torque)
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,23 +135,18 @@ def _reference_point(body: BodyMotion) -> np.ndarray:
     return body.segments[0].joint_centre
 
 
-def _segment_wrench(seg: SegmentMotion, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    f = seg.mass_kg * (seg.com_acceleration - GRAVITY)
-    inertia = seg.inertia_world()
-    w = seg.angular_velocity
-    iw = np.einsum("nij,nj->ni", inertia, w)
-    n = np.einsum("nij,nj->ni", inertia, seg.angular_acceleration) + np.cross(w, iw)
-    return f, n + np.cross(seg.com - point, f)
-
-
 def segment_wrenches(body: BodyMotion, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Dynamic wrench of each segment: ``f`` ``(S, n, 3)`` N and ``n(P)`` ``(S, n, 3)`` N·m.
 
     ``f_l = m_l (a_l - g)``; ``n_l(P) = I_l w'_l + w_l x I_l w_l + (G_l - P) x f_l``, the
-    moment about ``point`` ``(n, 3)``; segments in ``body.segments`` order.
+    moment about ``point`` ``(n, 3)``; segments in ``body.segments`` order.  The parts
+    that do not depend on ``point`` are computed once per motion
+    (:attr:`BodyMotion.stacked`), all segments together.
     """
-    out = [_segment_wrench(s, point) for s in body.segments]  # segments, not frames
-    return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+    st = body.stacked
+    f = st["force"]
+    lever = st["com"] - np.asarray(point, dtype=float)
+    return f.copy(), st["moment_com"] + cross(lever, f)
 
 
 def whole_body_wrench(
@@ -153,14 +171,9 @@ def angular_momentum_rate(body: BodyMotion) -> np.ndarray:
     side of equation (3) (gravity has no moment about ``G``).
     """
     g = body.centre_of_mass()
-    total = np.zeros_like(g)
-    for s in body.segments:  # segments, not frames
-        inertia = s.inertia_world()
-        iw = np.einsum("nij,nj->ni", inertia, s.angular_velocity)
-        total += np.einsum("nij,nj->ni", inertia, s.angular_acceleration)
-        total += np.cross(s.angular_velocity, iw)
-        total += np.cross(s.com - g, s.mass_kg * s.com_acceleration)
-    return total
+    st = body.stacked
+    ma = np.stack([s.mass_kg * s.com_acceleration for s in body.segments])
+    return (st["moment_com"] + cross(st["com"] - g, ma)).sum(axis=0)
 
 
 def _as_reactions(
@@ -177,12 +190,12 @@ def _as_reactions(
 
 def _in_axes(rotation: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Write lab vectors ``v`` ``(n, 3)`` in the axes whose columns are ``rotation``."""
-    return np.einsum("nji,nj->ni", rotation, v)
+    return rotate_t(rotation, v)
 
 
 def _joint_load(body: BodyMotion, seg: SegmentMotion, force, moment_p, point) -> JointLoad:
     centre = seg.joint_centre
-    torque = moment_p - np.cross(centre - point, force)
+    torque = moment_p - cross(centre - point, force)
     parent = body.segment(seg.parent)
     return JointLoad(
         name=seg.joint_name or f"{seg.parent}-{seg.name}",
@@ -191,11 +204,30 @@ def _joint_load(body: BodyMotion, seg: SegmentMotion, force, moment_p, point) ->
         centre=centre,
         force=force,
         torque=torque,
-        force_in_parent=_in_axes(parent.rotation, force),
-        torque_in_parent=_in_axes(parent.rotation, torque),
-        force_in_child=_in_axes(seg.rotation, force),
-        torque_in_child=_in_axes(seg.rotation, torque),
+        parent_rotation=parent.rotation,
+        child_rotation=seg.rotation,
     )
+
+
+def _joint_loads(body: BodyMotion, fs: np.ndarray, ns: np.ndarray, point) -> dict[str, JointLoad]:
+    """Every non-root segment's joint load from its subtree sums ``fs``, ``ns`` (about
+    ``point``), all joints together (as :func:`_joint_load` one by one)."""
+    segs = body.segments
+    kids = [i for i, s in enumerate(segs) if s.parent is not None]
+    if not kids:
+        return {}
+    force = fs[kids]
+    centre = np.stack([segs[i].joint_centre for i in kids])
+    torque = ns[kids] - cross(centre - point, force)
+    joints = {}
+    for k, i in enumerate(kids):  # joints, not frames
+        seg = segs[i]
+        jl = JointLoad(
+            name=seg.joint_name or f"{seg.parent}-{seg.name}", parent=seg.parent,
+            child=seg.name, centre=seg.joint_centre, force=force[k], torque=torque[k],
+            parent_rotation=body.segment(seg.parent).rotation, child_rotation=seg.rotation)
+        joints[jl.name] = jl
+    return joints
 
 
 def _external_by_segment(body: BodyMotion, reactions: dict[str, GroundReaction], point):
@@ -206,15 +238,16 @@ def _external_by_segment(body: BodyMotion, reactions: dict[str, GroundReaction],
         if gr.segment not in names:
             raise KeyError(f"ground reaction {gr.side!r} acts on unknown segment {gr.segment!r}")
         i = names.index(gr.segment)
-        ext_f[i] += np.nan_to_num(gr.force)
+        ext_f[i] += nan_to_zero(gr.force)
         ext_m[i] += gr.moment_about(point)
     return ext_f, ext_m
 
 
-def _subtree_sums(body: BodyMotion, f: np.ndarray, n: np.ndarray):
-    """Sum per-segment arrays over each segment's subtree (itself and its descendants)."""
+def _subtree_sums(body: BodyMotion, f: np.ndarray, n: np.ndarray, copy: bool = True):
+    """Sum per-segment arrays over each segment's subtree (itself and its descendants);
+    ``copy=False`` sums into ``f`` and ``n`` themselves."""
     index = {s.name: i for i, s in enumerate(body.segments)}
-    fs, ns = f.copy(), n.copy()
+    fs, ns = (f.copy(), n.copy()) if copy else (f, n)
     for i in range(len(body.segments) - 1, 0, -1):  # children before parents
         p = body.segments[i].parent
         if p is None:
@@ -240,17 +273,15 @@ def inverse_dynamics(
     """
     reactions = _as_reactions(grf_per_foot)
     point = _reference_point(body)
-    f, n = segment_wrenches(body, point)
+    f, n = segment_wrenches(body, point)  # fresh arrays: reduced in place below
     ext_f, ext_m = _external_by_segment(body, reactions, point)
-    fs, ns = _subtree_sums(body, f - ext_f, n - ext_m)
-    joints = {}
-    for i, seg in enumerate(body.segments):  # segments, not frames
-        if seg.parent is None:
-            continue
-        jl = _joint_load(body, seg, fs[i], ns[i], point)
-        joints[jl.name] = jl
+    f -= ext_f
+    n -= ext_m
+    del ext_f, ext_m
+    fs, ns = _subtree_sums(body, f, n, copy=False)
+    joints = _joint_loads(body, fs, ns, point)
     root = body.segments[0]
-    residual_m = ns[0] - np.cross(root.joint_centre - point, fs[0])
+    residual_m = ns[0] - cross(root.joint_centre - point, fs[0])
     return JointLoads(body.time, joints, fs[0], residual_m, root.joint_centre, reactions)
 
 
@@ -332,5 +363,5 @@ def method_recursion(
     root = body.segments[0]
     supported = supported_any[0][:, None]
     res_f = np.where(supported, 0.0, child_f[0])
-    res_n = np.where(supported, 0.0, child_n[0] - np.cross(root.joint_centre - point, child_f[0]))
+    res_n = np.where(supported, 0.0, child_n[0] - cross(root.joint_centre - point, child_f[0]))
     return JointLoads(body.time, joints, res_f, res_n, root.joint_centre, reactions), reactions

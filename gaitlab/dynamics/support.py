@@ -31,6 +31,8 @@ from gaitlab.dynamics._signal import (
     fill_short_gaps,
     hysteresis,
     lowpass,
+    nanmedian_columns,
+    nanpercentile,
     remove_short_runs,
     runs,
 )
@@ -241,12 +243,20 @@ def detect_support_from_feet(
     if not all(pos[s] for s in SIDES):
         raise ParameterError("feet", "no visible landmark", "at least one landmark per foot")
     cutoff = min(p.velocity_cutoff_hz, 0.4 * rate_hz)
-    smooth = {s: {k: lowpass(v, rate_hz, cutoff) for k, v in pos[s].items()} for s in SIDES}
-    vel = {s: {k: derivative(v, rate_hz) for k, v in smooth[s].items()} for s in SIDES}
+    # Every landmark filtered and differentiated in one call (column by column, the same
+    # values as one call per landmark).
+    keys = [(s, k) for s in SIDES for k in pos[s]]
+    both = lowpass(np.concatenate([pos[s][k] for s, k in keys], axis=1), rate_hz, cutoff)
+    dboth = derivative(both, rate_hz)
+    smooth: dict[str, dict[str, np.ndarray]] = {s: {} for s in SIDES}
+    vel: dict[str, dict[str, np.ndarray]] = {s: {} for s in SIDES}
+    for i, (s, k) in enumerate(keys):
+        smooth[s][k] = both[:, 3 * i:3 * i + 3]
+        vel[s][k] = dboth[:, 3 * i:3 * i + 3]
 
     # Resting heights: a landmark's low percentile, capped by the same landmark of the
     # other foot (a foot lifted the whole trial must not call its lowest point "rest").
-    own = {s: {k: float(np.nanpercentile(v[:, 2], p.rest_percentile)) for k, v in smooth[s].items()}
+    own = {s: {k: nanpercentile(v[:, 2], p.rest_percentile) for k, v in smooth[s].items()}
            for s in SIDES}
     rest: dict[str, dict[str, float]] = {s: {} for s in SIDES}
     for s in SIDES:
@@ -271,7 +281,7 @@ def detect_support_from_feet(
         hv = np.concatenate(hv) if hv else np.zeros((0, 2))
         gv = np.zeros(3)
         if hv.shape[0]:
-            gv[:2] = np.nanmedian(hv, axis=0)
+            gv[:2] = nanmedian_columns(hv)
     else:
         gv = np.zeros(3)
         g = np.asarray(ground_velocity, dtype=float).ravel()
@@ -280,14 +290,14 @@ def detect_support_from_feet(
     rel_speed = {s: {k: np.linalg.norm(vel[s][k][:, :2] - gv[:2], axis=1) for k in capable[s]}
                  for s in SIDES}
     all_speeds = np.concatenate([v for s in SIDES for v in rel_speed[s].values()])
-    swing_speed = float(np.nanpercentile(all_speeds, 95)) if all_speeds.size else 1.0
+    swing_speed = nanpercentile(all_speeds, 95) if all_speeds.size else 1.0
     swing_speed = max(swing_speed, 0.5)  # a near-static trial: keep thresholds meaningful
     v_on = p.speed_on_fraction * swing_speed
     v_off = p.speed_off_fraction * swing_speed
     # Vertical speeds are smaller than horizontal ones: their own scale, so that a foot
     # still descending onto the floor (running: ~1 m/s) does not start a contact.
     all_vz = np.concatenate([np.abs(vel[s][k][:, 2]) for s in SIDES for k in capable[s]])
-    vz_scale = float(np.nanpercentile(all_vz, 95)) if all_vz.size else 1.0
+    vz_scale = nanpercentile(all_vz, 95) if all_vz.size else 1.0
     vz_on = p.vertical_speed_on_fraction * max(vz_scale, 0.5)
     if float(np.linalg.norm(gv[:2])) > 0.2:
         notes.append(f"moving ground (treadmill belt) at {np.linalg.norm(gv[:2]):.2f} m/s")

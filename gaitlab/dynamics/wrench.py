@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gaitlab.dynamics.body_motion import cross, nan_to_zero
+
 __all__ = ["GroundReaction", "cop_from_wrench", "MIN_COP_FORCE_N"]
 
 #: Below this vertical force (N) the centre of pressure is undefined (NaN).
@@ -76,7 +78,7 @@ class GroundReaction:
         fb = pt if fallback_point is None else np.broadcast_to(fallback_point, f.shape)
         fb = np.where(np.isfinite(fb), fb, pt)
         cop = np.where(defined[:, None], cop, fb)
-        rest = m - np.cross(cop - pt, f)
+        rest = m - cross(cop - pt, f)
         free = np.where(defined[:, None], free, rest)
         return cls(side, segment, f, cop, free, defined)
 
@@ -85,9 +87,9 @@ class GroundReaction:
 
         Frames without force contribute their free moment only (NaNs do not propagate).
         """
-        f = np.nan_to_num(self.force)
-        r = np.nan_to_num(self.cop - point)
-        return np.cross(r, f) + np.nan_to_num(self.free_moment)
+        f = nan_to_zero(self.force)
+        r = nan_to_zero(self.cop - point)
+        return cross(r, f) + nan_to_zero(self.free_moment)
 
 
 def cop_from_wrench(

@@ -8,6 +8,7 @@ moments in N·m and N·m/kg, so subjects of different masses read alike.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from gaitlab.errors import ParameterError
+from gaitlab.evaluation import statistics as st
 from gaitlab.evaluation.statistics import CurveComparison, compare_curves
 
 __all__ = [
@@ -110,8 +112,71 @@ def compare_forces(
     ok = mask & np.isfinite(est).all(axis=1) & np.isfinite(meas).all(axis=1)
     if ok.sum() < 3:
         return ForceComparison(side, int(ok.sum()), float(body_mass_kg), None, what)
-    stats = compare_curves(est[ok], meas[ok], rate_hz, p=p, labels=GRF_COMPONENTS)
+    stats = _compare_curves_once(est[ok], meas[ok], rate_hz, p)
     return ForceComparison(side, int(ok.sum()), float(body_mass_kg), stats, what)
+
+
+def _compare_curves_once(x: np.ndarray, y: np.ndarray, rate_hz: float, p: float
+                         ) -> CurveComparison:
+    """:func:`compare_curves` of a force curve (labels :data:`GRF_COMPONENTS`), the same
+    numbers by the same operations, each intermediate computed once.
+
+    ``compare_curves`` recomputes the differences, the per-component errors and the
+    derivatives in each of its ten statistics (~4 ms a call); a long capture compares
+    hundreds of plate stretches.
+    """
+    pf = st._check_p(p)
+    rate = st._check_rate(rate_hz)
+    xa, ya, valid = st._pair(x, y)
+    if xa.shape[1] != len(GRF_COMPONENTS) or xa.shape[0] < 2:
+        return compare_curves(xa, ya, rate, p=pf, labels=GRF_COMPONENTS)
+    abs_d = np.abs(np.where(valid, xa - ya, 0.0))
+    flat_d, flat_v = abs_d.ravel(), valid.ravel()
+    overall_p = float(st._power_mean(flat_d, flat_v, pf, 0))
+    overall_2 = overall_p if pf == 2.0 else float(st._power_mean(flat_d, flat_v, 2.0, 0))
+    per_p = np.asarray(st._power_mean(abs_d, valid, pf, 0), dtype=float)
+    per_2 = per_p if pf == 2.0 else np.asarray(st._power_mean(abs_d, valid, 2.0, 0), float)
+    # relative_rmse
+    top = np.where(valid, ya, -np.inf).max(axis=0)
+    bottom = np.where(valid, ya, np.inf).min(axis=0)
+    span = top - bottom
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(valid.any(axis=0) & (span > 0), per_2 / np.where(span > 0, span, 1),
+                       np.nan)
+    rel = np.asarray(rel, dtype=float)
+    # pearson_r
+    n = valid.sum(axis=0)
+    mx = st._masked_mean(xa, valid, 0)
+    my = st._masked_mean(ya, valid, 0)
+    dx = np.where(valid, xa - mx, 0.0)
+    dy = np.where(valid, ya - my, 0.0)
+    sxy = (dx * dy).sum(axis=0)
+    sxx = (dx * dx).sum(axis=0)
+    syy = (dy * dy).sum(axis=0)
+    defined = (n >= 2) & ~st._constant(xa, valid) & ~st._constant(ya, valid)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.where(defined, sxy / np.sqrt(np.where(defined, sxx * syy, 1.0)), np.nan)
+    r = np.asarray(np.clip(r, -1.0, 1.0), dtype=float)
+    # euclidean_average
+    rows = valid.all(axis=1)
+    ea = float(np.linalg.norm(xa[rows] - ya[rows], axis=1).mean()) if rows.any() else math.nan
+    # derivative_difference
+    dt = 1.0 / rate
+    with np.errstate(invalid="ignore"):
+        gx = np.gradient(xa, dt, axis=0)
+        gy = np.gradient(ya, dt, axis=0)
+    gvalid = np.isfinite(gx) & np.isfinite(gy)
+    abs_g = np.abs(np.where(gvalid, gx - gy, 0.0))
+    deriv_per = np.asarray(st._masked_mean(abs_g, gvalid, 0), dtype=float)
+    deriv = float(st._masked_mean(abs_g.ravel(), gvalid.ravel(), 0))
+    return CurveComparison(
+        p=pf, n_frames=int(xa.shape[0]), n_valid_frames=int(rows.sum()),
+        labels=GRF_COMPONENTS, rms_p=overall_p, rmse=overall_2,
+        relative_rmse=st._nanmean(rel), correlation_average=st._nanmean(r),
+        euclidean_average=ea, derivative_difference=deriv,
+        rms_p_per_component=per_p, rmse_per_component=per_2.copy() if per_2 is per_p
+        else per_2, relative_rmse_per_component=rel, pearson_r_per_component=r,
+        derivative_difference_per_component=deriv_per)
 
 
 @dataclass(frozen=True, eq=False)

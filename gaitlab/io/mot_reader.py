@@ -24,6 +24,7 @@ import numpy as np
 
 from gaitlab.capture.model import ForcePlate
 from gaitlab.errors import CaptureReadError
+from gaitlab.io._decimals import parse_decimal_table
 from gaitlab.io.trc_reader import LENGTH_UNITS, read_text
 
 __all__ = [
@@ -129,9 +130,11 @@ def read_opensim_table(path: str | Path) -> tuple[list[str], np.ndarray, dict[st
     if not any(ln.strip() for ln in body_lines):
         data = np.empty((0, len(columns)))
     else:
+        body = "\n".join(body_lines)
         try:
-            data = np.loadtxt(io.StringIO("\n".join(body_lines)), dtype=float, ndmin=2,
-                              comments=None)
+            data = parse_decimal_table(body, len(columns))
+            if data is None:  # not plain decimals: numpy's parser (and its errors)
+                data = np.loadtxt(io.StringIO(body), dtype=float, ndmin=2, comments=None)
         except ValueError:
             raise _scan_rows(path, body_lines, label_idx + 1, len(columns), columns) from None
         if data.shape[1] != len(columns):
@@ -408,3 +411,4 @@ def read_grf_file(
             rate_hz=rate, start_time_s=float(time[0]), foot=spec.foot, threshold_n=threshold_n,
         ))
     return tuple(plates)
+

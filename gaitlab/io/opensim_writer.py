@@ -14,33 +14,50 @@ The layout is the one OpenSim's ``Storage`` reads (and its tools write)::
 Values are tab-separated; NaN is not valid in a motion file, so callers fill or drop
 such rows first (:func:`write_motion` refuses them).  Files are written to a temporary
 name in the destination folder, flushed, ``fsync``-ed and renamed into place, so a reader
-never sees half a file.
+never sees half a file (:func:`atomic_batch`: several files synced and renamed together).
+:func:`json_document` writes strict, indented JSON (``json.dumps(json_ready(...))``'s
+text) in one pass.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
+import math
 import os
 import tempfile
+import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from gaitlab.errors import ParameterError
 
-__all__ = ["atomic_write_text", "write_motion", "format_motion"]
+__all__ = ["atomic_write_text", "atomic_batch", "write_motion", "format_motion", "format_rows",
+           "json_document"]
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` so that it appears complete or not at all."""
+    """Write ``text`` (UTF-8) to ``path`` so that it appears complete or not at all.
+
+    Inside :func:`atomic_batch` the file is written to its temporary name now and
+    ``fsync``-ed and renamed into place when the batch ends.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    batch = getattr(_STATE, "batch", None)
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
             f.flush()
-            os.fsync(f.fileno())
+            if batch is None:
+                os.fsync(f.fileno())
+        if batch is not None:
+            batch.append((tmp, path))
+            return
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -48,14 +65,61 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         except FileNotFoundError:
             pass
         raise
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(folder: Path) -> None:
     try:
-        dfd = os.open(path.parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+        dfd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     except OSError:
         return
     try:
         os.fsync(dfd)
     finally:
         os.close(dfd)
+
+
+_STATE = threading.local()
+
+
+@contextlib.contextmanager
+def atomic_batch():
+    """Write several files atomically together: inside, :func:`atomic_write_text` writes
+    each to a temporary name; at the end each is ``fsync``-ed and renamed into place and
+    each folder ``fsync``-ed once (one directory sync for all the files instead of one
+    each).  On an error inside, the temporary files are removed and none is renamed.
+    Nested batches join the outer one.
+    """
+    if getattr(_STATE, "batch", None) is not None:
+        yield
+        return
+    batch: list[tuple[str, Path]] = []
+    _STATE.batch = batch
+    try:
+        yield
+    except BaseException:
+        _STATE.batch = None
+        for tmp, _ in batch:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise
+    _STATE.batch = None
+    try:
+        for tmp, _ in batch:
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        for tmp, path in batch:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in batch:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise
+    for folder in dict.fromkeys(path.parent for _, path in batch):
+        _fsync_dir(folder)
 
 
 def format_motion(
@@ -89,9 +153,88 @@ def format_motion(
             f"inDegrees={'yes' if in_degrees else 'no'}"]
     head += [line for line in comments if line.strip() and "=" not in line.split()[0]]
     head.append("endheader")
-    lines = ["\n".join(head), "\t".join(["time", *names])]
-    lines += ["\t".join(f"{x:.8f}" for x in row) for row in data]
-    return "\n".join(lines) + "\n"
+    return "\n".join(head) + "\n" + "\t".join(["time", *names]) + "\n" + format_rows(data)
+
+
+def format_rows(data: np.ndarray) -> str:
+    """``data`` ``(n, m)`` (finite) as text: each value ``"%.8f"``, tab-separated, one
+    line per row, every line ending in a newline.
+
+    The same characters as ``"%.8f" % value`` for each value, written by a compiled loop
+    (formatting each of a long capture's millions of numbers in Python took most of its
+    writing time): the value in units of 1e-8 rounded to an integer, then its digits.
+    The product ``|x| * 1e8`` errs by at most half an ulp, so the rounding is exact
+    unless its fraction lies within that of one half; those values (ties such as 1/512,
+    or near-ties) take their digits from Python's formatting, which rounds the exact
+    binary value half-even.  Values of 1e10 or more go to Python's formatting whole.
+    """
+    x = np.ascontiguousarray(data, dtype=float)
+    if x.ndim != 2 or x.shape[1] == 0:
+        raise ParameterError("data", x.shape, "an (n, m) table with m >= 1")
+    if x.shape[0] == 0:
+        return ""
+    if not (np.abs(x) < 1e10).all():  # beyond int64 at 8 decimals
+        row = "\t".join(["%.8f"] * x.shape[1]) + "\n"
+        return "".join(row % tuple(r) for r in x.tolist())
+    units = np.empty(x.size, dtype=np.int64)
+    near = np.empty(x.size, dtype=np.bool_)
+    _in_units(x.ravel(), units, near)
+    for k in np.flatnonzero(near):
+        units[k] = int(f"{abs(x.flat[k]):.8f}".replace(".", ""))
+    buf = np.empty(x.size * 21, dtype=np.uint8)  # sign, 10 digits, '.', 8, separator
+    used = _render_fixed8(x, units, buf)
+    return buf[:used].tobytes().decode("ascii")
+
+
+@njit(cache=True)
+def _in_units(flat, units, near):  # pragma: no cover - compiled
+    """``round(|x| * 1e8)`` per value, and whether that rounding is too close to call."""
+    for i in range(flat.size):
+        scaled = abs(flat[i]) * 1e8
+        fl = math.floor(scaled)
+        fr = scaled - fl
+        v = np.int64(fl)
+        if fr > 0.5:
+            v += 1
+        units[i] = v
+        near[i] = abs(fr - 0.5) <= scaled * 1e-15
+
+
+@njit(cache=True)
+def _render_fixed8(x, units, buf):  # pragma: no cover - compiled
+    """The text of the rows into ``buf``; returns the number of bytes written."""
+    n, m = x.shape
+    pos = 0
+    digits = np.empty(20, dtype=np.uint8)
+    for i in range(n):
+        for j in range(m):
+            v = units[i * m + j]
+            whole = v // 100000000
+            frac = v - whole * 100000000
+            if math.copysign(1.0, x[i, j]) < 0:  # '-' also for -0.0 and tiny negatives
+                buf[pos] = 45
+                pos += 1
+            nd = 0
+            while True:
+                q = whole // 10
+                digits[nd] = 48 + (whole - q * 10)
+                nd += 1
+                whole = q
+                if whole == 0:
+                    break
+            for t in range(nd - 1, -1, -1):
+                buf[pos] = digits[t]
+                pos += 1
+            buf[pos] = 46  # '.'
+            pos += 1
+            for t in range(7, -1, -1):
+                q = frac // 10
+                buf[pos + t] = 48 + (frac - q * 10)
+                frac = q
+            pos += 8
+            buf[pos] = 9 if j < m - 1 else 10  # tab, newline
+            pos += 1
+    return pos
 
 
 def write_motion(
@@ -113,3 +256,69 @@ def write_motion(
                          comments=comments)
     atomic_write_text(path, text)
     return path
+
+
+_encode_str = json.encoder.encode_basestring_ascii  # json.dumps' own (C) string encoder
+
+
+class _NotPlain(Exception):
+    pass
+
+
+def json_document(obj, indent: int = 1) -> str:
+    """``json.dumps(json_ready(obj), indent=indent, allow_nan=False)``, the same text, in
+    one pass (see :func:`gaitlab.json_ready.json_ready`: arrays to lists, numpy scalars
+    to numbers, NaN and infinities to null, paths to text, keys to ``str``)."""
+    parts: list[str] = []
+    try:
+        _ready_parts(obj, parts, 0, " " * indent)
+    except _NotPlain:
+        from gaitlab.json_ready import json_ready
+
+        return json.dumps(json_ready(obj), indent=indent, allow_nan=False)
+    return "".join(parts)
+
+
+def _ready_parts(o, out: list[str], level: int, step: str) -> None:
+    # The branches in json_ready's order (bool before int, numpy types with Python's).
+    if isinstance(o, dict):
+        if not o:
+            out.append("{}")
+            return
+        inner = "\n" + step * (level + 1)
+        first = True
+        for k, v in o.items():
+            out.append(("{" if first else ",") + inner)
+            first = False
+            out.append(_encode_str(str(k)))
+            out.append(": ")
+            _ready_parts(v, out, level + 1, step)
+        out.append("\n" + step * level + "}")
+    elif isinstance(o, list | tuple):
+        if not o:
+            out.append("[]")
+            return
+        inner = "\n" + step * (level + 1)
+        first = True
+        for v in o:
+            out.append(("[" if first else ",") + inner)
+            first = False
+            _ready_parts(v, out, level + 1, step)
+        out.append("\n" + step * level + "]")
+    elif isinstance(o, np.ndarray):
+        _ready_parts(o.tolist(), out, level, step)
+    elif isinstance(o, bool | np.bool_):
+        out.append("true" if o else "false")
+    elif isinstance(o, int | np.integer):
+        out.append(int.__repr__(int(o)))
+    elif isinstance(o, float | np.floating):
+        v = float(o)
+        out.append(float.__repr__(v) if math.isfinite(v) else "null")
+    elif isinstance(o, str):
+        out.append(_encode_str(o))
+    elif isinstance(o, Path):
+        out.append(_encode_str(str(o)))
+    elif o is None:
+        out.append("null")
+    else:
+        raise _NotPlain

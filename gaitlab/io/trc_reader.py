@@ -26,6 +26,7 @@ import numpy as np
 
 from gaitlab.capture.model import Capture, CaptureMetadata, Markers
 from gaitlab.errors import CaptureReadError
+from gaitlab.io._decimals import parse_decimal_table
 from gaitlab.io.labels import clean_labels
 
 __all__ = ["read_trc", "read_text", "LENGTH_UNITS"]
@@ -133,7 +134,11 @@ def _fill_empty_cells(block: str) -> str:
     return block
 
 
-def _parse_block(block: str, sep: str | None) -> np.ndarray:
+def _parse_block(block: str, sep: str | None, n_cols: int | None = None) -> np.ndarray:
+    if n_cols is not None:  # plain decimals: the compiled parser, the same values
+        data = parse_decimal_table(block, n_cols, tabs=sep == "\t")
+        if data is not None:
+            return data
     return np.loadtxt(io.StringIO(block), delimiter=sep, dtype=float, ndmin=2, comments=None)
 
 
@@ -205,7 +210,7 @@ def _read_rows(
         block = "\n".join(rows)
         sep = None
     try:
-        data = _parse_block(block, sep)
+        data = _parse_block(block, sep, n_cols)
     except ValueError:
         if sep is None:
             raise _first_bad_cell(path, rows, line_numbers, sep, columns) from None

@@ -1,0 +1,128 @@
+"""A compiled parser for tables of plain decimal numbers (the data rows of .mot, .sto
+and .trc files), giving exactly the values ``np.loadtxt`` gives, several times faster.
+
+A cell is ``[+-]digits[.digits]`` with at most 15 significant digits and at most 22
+decimals, or ``nan``: the decimal ``m / 10**k`` with ``m < 2**53`` and ``k <= 22`` is one
+correctly rounded division of two exact doubles, which is the correctly rounded
+conversion ``np.loadtxt`` performs.  Anything else (exponents, longer numbers, other
+text, ragged rows) makes :func:`parse_decimal_table` return None, and the caller falls
+back on ``np.loadtxt`` (and its error messages).  Compiled by numba, cached on disk.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["parse_decimal_table"]
+
+# 10**k, exact in binary for k <= 22.
+_POW10 = np.array([10.0 ** k for k in range(23)])
+
+
+def parse_decimal_table(body: str, n_cols: int, tabs: bool = False) -> np.ndarray | None:
+    """The rows of ``body`` as ``(n, n_cols)`` floats, or None (see the module).
+
+    tabs: cells are separated by single tabs (``np.loadtxt(delimiter="\\t")``: spaces
+    around a cell are allowed, an empty cell is not); otherwise by runs of whitespace
+    (``delimiter=None``).  Blank lines are skipped; every other line must hold
+    ``n_cols`` cells.
+    """
+    try:
+        raw = np.frombuffer(body.encode("ascii"), dtype=np.uint8)
+    except UnicodeEncodeError:
+        return None
+    out = np.empty((body.count("\n") + 1, n_cols))
+    used = _scan(raw, n_cols, tabs, _POW10, out)
+    if used < 0:
+        return None
+    return out[:used]
+
+
+@njit(cache=True)
+def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
+    """Fill ``out`` row by row; returns the rows filled, or -1 (not such a table)."""
+    n = raw.size
+    limit = 2 ** 53
+    row = 0
+    i = 0
+    while i < n or (i == n and n == 0):
+        # one line: [i, end)
+        end = i
+        while end < n and raw[end] != 10:
+            end += 1
+        col = 0
+        j = i
+        while True:
+            while j < end and (raw[j] == 32 or raw[j] == 13 or (not tabs and raw[j] == 9)):
+                j += 1
+            if j >= end:
+                break
+            if col >= n_cols:
+                return -1
+            c = raw[j]
+            if c == 110 or c == 78:  # nan
+                if j + 3 > end or (raw[j + 1] != 97 and raw[j + 1] != 65) or (
+                        raw[j + 2] != 110 and raw[j + 2] != 78):
+                    return -1
+                j += 3
+                v = np.nan
+            else:
+                negative = False
+                if c == 45 or c == 43:
+                    negative = c == 45
+                    j += 1
+                m = 0
+                digits = 0
+                significant = 0
+                decimals = 0
+                dot = False
+                while j < end:
+                    c = raw[j]
+                    if 48 <= c <= 57:
+                        d = c - 48
+                        if significant > 0 or d != 0:
+                            significant += 1
+                            if significant > 15:
+                                return -1
+                        m = m * 10 + d
+                        digits += 1
+                        if dot:
+                            decimals += 1
+                    elif c == 46 and not dot:
+                        dot = True
+                    else:
+                        break
+                    j += 1
+                if digits == 0 or decimals > 22 or m >= limit:
+                    return -1
+                v = m / pow10[decimals]
+                if negative:
+                    v = -v
+            # after a cell: a separator or the line's end, then (tabs) one tab before
+            # the next cell
+            if j < end and raw[j] != 32 and raw[j] != 13 and raw[j] != 9:
+                return -1
+            while j < end and (raw[j] == 32 or raw[j] == 13):
+                j += 1
+            if j < end:
+                if raw[j] == 9:
+                    j += 1
+                    if tabs:
+                        k = j
+                        while k < end and (raw[k] == 32 or raw[k] == 13):
+                            k += 1
+                        if k >= end or raw[k] == 9:
+                            return -1  # an empty cell
+                elif tabs:
+                    return -1  # two numbers in one cell
+            out[row, col] = v
+            col += 1
+        if col != 0:
+            if col != n_cols:
+                return -1
+            row += 1
+        i = end + 1
+        if n == 0:
+            break
+    return row
