@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["parse_decimal_table"]
+__all__ = ["parse_decimal_table", "parse_tabbed_with_blanks"]
 
 # 10**k, exact in binary for k <= 22.
 _POW10 = np.array([10.0 ** k for k in range(23)])
@@ -43,7 +43,6 @@ def parse_decimal_table(body: str, n_cols: int, tabs: bool = False) -> np.ndarra
 def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
     """Fill ``out`` row by row; returns the rows filled, or -1 (not such a table)."""
     n = raw.size
-    limit = 2 ** 53
     row = 0
     i = 0
     while i < n or (i == n and n == 0):
@@ -60,45 +59,9 @@ def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
                 break
             if col >= n_cols:
                 return -1
-            c = raw[j]
-            if c == 110 or c == 78:  # nan
-                if j + 3 > end or (raw[j + 1] != 97 and raw[j + 1] != 65) or (
-                        raw[j + 2] != 110 and raw[j + 2] != 78):
-                    return -1
-                j += 3
-                v = np.nan
-            else:
-                negative = False
-                if c == 45 or c == 43:
-                    negative = c == 45
-                    j += 1
-                m = 0
-                digits = 0
-                significant = 0
-                decimals = 0
-                dot = False
-                while j < end:
-                    c = raw[j]
-                    if 48 <= c <= 57:
-                        d = c - 48
-                        if significant > 0 or d != 0:
-                            significant += 1
-                            if significant > 15:
-                                return -1
-                        m = m * 10 + d
-                        digits += 1
-                        if dot:
-                            decimals += 1
-                    elif c == 46 and not dot:
-                        dot = True
-                    else:
-                        break
-                    j += 1
-                if digits == 0 or decimals > 22 or m >= limit:
-                    return -1
-                v = m / pow10[decimals]
-                if negative:
-                    v = -v
+            v, j = _decimal(raw, j, end, pow10)
+            if j < 0:
+                return -1
             # after a cell: a separator or the line's end, then (tabs) one tab before
             # the next cell
             if j < end and raw[j] != 32 and raw[j] != 13 and raw[j] != 9:
@@ -125,4 +88,123 @@ def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
         i = end + 1
         if n == 0:
             break
+    return row
+
+
+@njit(cache=True)
+def _decimal(raw, j, end, pow10):  # pragma: no cover - compiled
+    """The number starting at ``raw[j]`` (a plain decimal or ``nan``) and the index
+    after it, or ``(nan, -1)`` when it is not one."""
+    limit = 2 ** 53
+    c = raw[j]
+    if c == 110 or c == 78:  # nan
+        if j + 3 > end or (raw[j + 1] != 97 and raw[j + 1] != 65) or (
+                raw[j + 2] != 110 and raw[j + 2] != 78):
+            return np.nan, -1
+        return np.nan, j + 3
+    negative = False
+    if c == 45 or c == 43:
+        negative = c == 45
+        j += 1
+    m = 0
+    digits = 0
+    significant = 0
+    decimals = 0
+    dot = False
+    while j < end:
+        c = raw[j]
+        if 48 <= c <= 57:
+            d = np.int64(c) - 48  # not uint8 arithmetic when run uncompiled
+            if significant > 0 or d != 0:
+                significant += 1
+                if significant > 15:
+                    return np.nan, -1
+            m = m * 10 + d
+            digits += 1
+            if dot:
+                decimals += 1
+        elif c == 46 and not dot:
+            dot = True
+        else:
+            break
+        j += 1
+    if digits == 0 or decimals > 22 or m >= limit:
+        return np.nan, -1
+    v = m / pow10[decimals]
+    if negative:
+        v = -v
+    return v, j
+
+
+def parse_tabbed_with_blanks(body: str, n_cols: int) -> np.ndarray | None:
+    """The rows of a tab-separated ``body`` as ``(n, n_cols)`` floats, or None.
+
+    The TRC layout: a cell holding nothing (or only spaces) is a missing sample, NaN;
+    a row may end with more tabs than ``n_cols`` cells when the extra cells are blank;
+    carriage returns may end a line; lines holding only spaces and tabs are skipped.
+    Cells are plain decimals or ``nan`` as for :func:`parse_decimal_table`.  Anything
+    else (fewer cells, other text, exponents) gives None, for the caller's thorough
+    path and its error messages.
+    """
+    try:
+        raw = np.frombuffer(body.encode("ascii"), dtype=np.uint8)
+    except UnicodeEncodeError:
+        return None
+    out = np.empty((body.count("\n") + 1, n_cols))
+    used = _scan_tabbed(raw, n_cols, _POW10, out)
+    if used < 0:
+        return None
+    return out[:used]
+
+
+@njit(cache=True)
+def _scan_tabbed(raw, n_cols, pow10, out):  # pragma: no cover - compiled
+    """Fill ``out`` row by row (see :func:`parse_tabbed_with_blanks`); returns the rows
+    filled, or -1."""
+    n = raw.size
+    row = 0
+    i = 0
+    while i < n:
+        end = i
+        while end < n and raw[end] != 10:
+            end += 1
+        nxt = end + 1
+        while end > i and raw[end - 1] == 13:  # the line's trailing carriage returns
+            end -= 1
+        blank = True
+        for k in range(i, end):
+            if raw[k] != 32 and raw[k] != 9:
+                blank = False
+                break
+        if not blank:
+            col = 0
+            j = i
+            while True:
+                cell_end = j
+                while cell_end < end and raw[cell_end] != 9:
+                    cell_end += 1
+                a = j
+                while a < cell_end and raw[a] == 32:
+                    a += 1
+                b = cell_end
+                while b > a and raw[b - 1] == 32:
+                    b -= 1
+                if a == b:
+                    v = np.nan
+                else:
+                    if col >= n_cols:
+                        return -1  # a filled cell beyond the row's columns
+                    v, k = _decimal(raw, a, b, pow10)
+                    if k != b:
+                        return -1
+                if col < n_cols:
+                    out[row, col] = v
+                col += 1
+                if cell_end >= end:
+                    break
+                j = cell_end + 1
+            if col < n_cols:
+                return -1
+            row += 1
+        i = nxt
     return row
