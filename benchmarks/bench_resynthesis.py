@@ -1,12 +1,14 @@
 """Resynthesis speed: simulated seconds per wall-clock second (target: >= 20x real time).
 
 subject01_walk1 (72.6 kg), two gait cycles (2.44 s) resynthesised with gaitlab's default
-controller, at a 1 ms and a 2 ms MuJoCo step.  Timed: the simulation job alone
-(:func:`gaitlab.synthesis.simulation.simulate`: controller, MuJoCo steps, contact
-forces, divergence checks), fastest of several runs, in wall-clock and CPU time; the
-preparation (analysis, reference, inverse-dynamics feedforward) and the report are timed
-once and printed beside it.  Also printed: ``mj_step`` alone on the same model and state
-(the physics' own bound on the real-time factor).
+controller (whole-body inverse dynamics with the floor balancing the root, one contact
+solve per step, :mod:`gaitlab.synthesis.whole_body`) at its 2 ms MuJoCo step, and at
+1 ms.  Timed: the simulation job alone (:func:`gaitlab.synthesis.simulation.simulate`:
+controller, MuJoCo steps, contact forces, divergence checks), fastest of several runs,
+in wall-clock and CPU time; the preparation (analysis, reference, contact-consistent
+feedforward) is timed once and printed beside it.  Also printed: ``mj_step`` alone on
+the same model and state (the physics' own bound on the real-time factor) and the
+controller's share of a step.
 
     python benchmarks/bench_resynthesis.py [--runs N] [--cycles N]
 """
@@ -46,9 +48,10 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
 
     from gaitlab.analysis.analyze import AnalysisSettings, analyze
+    from gaitlab.errors import PhysicsError
     from gaitlab.io import read_capture
     from gaitlab.jobs import run_job
-    from gaitlab.synthesis.controller import TrackingController, feedforward, sample_reference
+    from gaitlab.synthesis.controller import sample_reference
     from gaitlab.synthesis.mujoco_model import build_mujoco_model
     from gaitlab.synthesis.normalisation import Morphology
     from gaitlab.synthesis.reference import prepare_reference
@@ -59,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         source_ground_reaction,
     )
     from gaitlab.synthesis.simulation import simulate
+    from gaitlab.synthesis.whole_body import WholeBodyController, contact_feedforward
 
     header("resynthesis: simulated seconds per wall-clock second")
     print(machine())
@@ -79,27 +83,35 @@ def main(argv: list[str] | None = None) -> int:
     duration = args.cycles * gait_cycle_s(ref)
     morph = Morphology(MASS_KG, leg_length(res.angles.skeleton, ref.q, floor))
     results = {}
-    for h in (0.001, 0.002):
+    for h in (settings.timestep_s, 0.001):
         ch = build_mujoco_model(res.angles.skeleton, res.body, ref.soles, floor,
                                 contact=settings.contact, timestep_s=h)
         t0 = time.perf_counter()
         smp = sample_reference(ch, ref, float(ref.time[0]), duration)
-        ff = feedforward(ch, smp, morph)
+        ff, _ = contact_feedforward(ch, smp, morph)
         t_ff = time.perf_counter() - t0
 
         def run_once(ch=ch, smp=smp, ff=ff):
-            ctl = TrackingController(ch, smp, ff, settings.controller, MASS_KG,
-                                     morph.leg_length_m)
-            return run_job(simulate(ch, ctl, smp))
+            ctl = WholeBodyController(ch, smp, ff, settings.controller, MASS_KG,
+                                      morph.leg_length_m)
+            try:
+                return run_job(simulate(ch, ctl, smp))
+            except PhysicsError as exc:  # timed all the same, up to the fall
+                return exc
 
         timing = best_of(run_once, runs=args.runs)
         sim = run_once()
+        if isinstance(sim, Exception):
+            print(f"step {h * 1000:g} ms: the default controller FELL ({sim}); the time "
+                  "below covers the simulation up to the fall")
+            results[f"{h * 1000:g}ms"] = {"fell": str(sim), "wall_s": round(timing.wall_s, 4)}
+            continue
         # the physics alone: mj_step from the same state, no controller
         d = mujoco.MjData(ch.model)
         d.qpos[:], d.qvel[:] = smp.qpos[0], smp.qvel[0]
         mujoco.mj_forward(ch.model, d)
-        d.ctrl[:] = ff.torque[0] + TrackingController(
-            ch, smp, ff, settings.controller, MASS_KG, morph.leg_length_m).pd[0]
+        WholeBodyController(ch, smp, ff, settings.controller, MASS_KG, morph.leg_length_m)
+        d.ctrl[:] = ff.torque[0]
         steps = min(500, smp.n - 1)
 
         def steps_only(m=ch.model, d=d, steps=steps):
@@ -115,14 +127,21 @@ def main(argv: list[str] | None = None) -> int:
             "wall_s": round(timing.wall_s, 4), "cpu_s": round(timing.cpu_s, 4),
             "realtime_factor": round(rtf, 2), "realtime_factor_cpu": round(rtf_cpu, 2),
             "mj_step_us": round(step_t.wall_s / steps * 1e6, 1),
+            "controller_share_of_step": round(1 - step_t.wall_s / steps * (smp.n - 1)
+                                              / timing.wall_s, 3),
             "physics_bound_realtime_factor": round(bound, 1),
             "feedforward_s": round(t_ff, 3),
+            "assist_rms_pct_bw": round(float(100 * np.sqrt(np.mean(np.sum(
+                sim.assist[:, :3] ** 2, axis=1))) / (MASS_KG * 9.81)), 2),
             "pelvis_drop_max_cm": round(float(100 * np.max(smp.qpos[1:, 2] - sim.qpos[:, 2])),
                                         2)}
         print(f"step {h * 1000:g} ms: {duration:.2f} s simulated in {timing.wall_s:.3f} s "
               f"wall ({timing.cpu_s:.3f} s CPU), fastest of {timing.runs}: "
               f"{rtf:.1f}x real time ({rtf_cpu:.1f}x per CPU second); target >= 20x: "
               f"{'met' if rtf >= 20 else 'NOT met'}")
+        print(f"    the controller (a compiled contact solve per step + its Python glue) takes "
+              f"{100 * results[f'{h * 1000:g}ms']['controller_share_of_step']:.0f} % of "
+              "the loop")
         print(f"    mj_step alone {step_t.wall_s / steps * 1e6:.1f} us/step: the physics "
               f"bounds this step at {bound:.1f}x; feedforward (inverse dynamics) "
               f"{t_ff:.3f} s once")

@@ -2,7 +2,9 @@
 
 Short trials (1.5 gait cycles) keep the generator tests fast; the committed
 ``sample_data/`` project is checked as it is and one of its trials is regenerated to its
-stored bytes.
+stored bytes.  A small project with derived trials (a retargeting, an interpolation and
+a one-cycle resynthesis of one 2.2-cycle trial) is built twice into the same folder: the
+same bytes, and a database that shows captures, adaptations and resyntheses.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from gaitlab.cli.main import main
 from gaitlab.database.project import Project
 from gaitlab.io import read_capture
 from gaitlab.jobs import run_job
+from gaitlab.synthesis.sample_derived import DERIVED, MACHINE_KEYS, SampleDerived
 from gaitlab.synthesis.sample_project import (
     CHARACTERS,
     TRIALS,
@@ -175,7 +178,8 @@ def test_sample_data_is_the_methods_table_1(tmp_path):
     if not (SAMPLE / "gaitlab.db").is_file():
         pytest.skip("sample_data/ not generated (run `gaitlab sample`)")
     with Project.open(SAMPLE, repair=False) as project:
-        trials = project.trials()
+        everything = project.trials()
+        trials = [t for t in everything if t.kind == "capture"]
         assert [t.name for t in trials] == [t.name for t in TRIALS]
         subjects = {s.name: s for s in project.subjects()}
         assert sorted(round(s.mass_kg, 1) for s in subjects.values()) == [69.7, 74.0]
@@ -189,6 +193,9 @@ def test_sample_data_is_the_methods_table_1(tmp_path):
             assert rec.subject == entry["character"]
             assert rec.source_sha256 == entry["c3d_sha256"]
             assert _sha(project.path_of(rec.stored_path)) == entry["c3d_sha256"]
+        if "derived" in index:  # a sample made since the derived trials exist
+            _check_derived(project, index["derived"], DERIVED)
+            assert [t.name for t in everything if t.is_derived] == [d.name for d in DERIVED]
         arrays, info = load_truth(SAMPLE, "character2_bent")
         assert info["subject"]["mass_kg"] == 69.7
         assert info["import"]["plate_force_error_max_n"] < 1.0
@@ -196,6 +203,87 @@ def test_sample_data_is_the_methods_table_1(tmp_path):
     # one stored trial regenerated gives its stored bytes
     res = generate_trial(TRIALS[3], tmp_path)
     assert res.info["c3d_sha256"] == index["trials"][3]["c3d_sha256"]
+
+
+def _check_derived(project: Project, listed: list[dict], specs) -> None:
+    """The derived trials are in the database as the index lists them: kind, parents,
+    parameters, their analyses (validity; the resynthesis report, machine numbers left
+    out)."""
+    kinds = {"retarget": "retargeted", "interpolate": "interpolated",
+             "resynthesize": "resynthesized"}
+    assert [e["name"] for e in listed] == [d.name for d in specs]
+    for entry, spec in zip(listed, specs, strict=True):
+        rec = project.trial(spec.name)
+        parent = project.trial(spec.parent)
+        assert rec.kind == entry["kind"] == kinds[spec.method]
+        assert rec.parents == (parent.id,) and rec.subject == parent.subject
+        assert rec.metadata["synthetic"] is True
+        (analysis,) = project.analyses(rec.id)
+        assert analysis.status == "complete"
+        if spec.method == "resynthesize":
+            assert rec.parameters["parent"] == spec.parent
+            settings = rec.parameters["settings"]
+            for key, value in spec.parameters.items():
+                assert settings[key] == value, key
+            report = json.loads((analysis.result_dir / "report.json").read_text())
+            for key in MACHINE_KEYS:
+                assert report[key] is None and analysis.summary[key] is None
+            assert report["cycles"] == spec.parameters["cycles"]
+            assert report["joint_rmse_deg"] == entry["result"]["joint_rmse_deg"]
+            assert 0.0 < report["feedback_share"] < 1.0
+            assert report["grf_source"] == "plates"  # the sample's plates
+            cap = project.load_capture(rec)
+            assert cap.metadata.mass_kg == pytest.approx(report["target_mass_kg"])
+            assert [p.plate_type for p in cap.force_plates] == [0, 0]
+        else:
+            key = "retarget" if spec.method == "retarget" else "interpolation"
+            for name, value in spec.parameters.items():
+                assert rec.parameters[key][name] == value, name
+            assert (analysis.result_dir / "validity.json").is_file()
+            assert analysis.summary["validity"] == entry["result"]["validity"]
+
+
+def _tree(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): _sha(p) for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_derived_trials_regenerate_bit_for_bit(tmp_path):
+    out = tmp_path / "proj"
+    trial = SampleTrial("tiny_erect", "character1", "erect", 5)
+    derived = (
+        SampleDerived("tiny-scale0.9", "tiny_erect", "retarget", {"scale": 0.9}, "smaller"),
+        SampleDerived("tiny-step1.2", "tiny_erect", "interpolate", {"step_length": 1.2},
+                      "longer steps"),
+        SampleDerived("tiny-resynth", "tiny_erect", "resynthesize", {"cycles": 1},
+                      "its own body"),
+    )
+    # 2.2 cycles: a resynthesis needs a whole gait cycle between two strikes of a foot
+    summary = run_job(build_sample_project(out, trials=(trial,), cycles=2.2,
+                                           derived=derived))
+    first = _tree(out)
+    assert [d["name"] for d in summary["derived"]] == [d.name for d in derived]
+    with Project.open(out, repair=False) as project:
+        assert [(t.name, t.kind) for t in project.trials()] == [
+            ("tiny_erect", "capture"), ("tiny-scale0.9", "retargeted"),
+            ("tiny-step1.2", "interpolated"), ("tiny-resynth", "resynthesized")]
+        index = json.loads((out / "truth" / "index.json").read_text())
+        _check_derived(project, index["derived"], derived)
+        assert project.verify().ok
+    readme = (out / "README.md").read_text()
+    assert "## Derived trials" in readme and "| tiny-resynth | resynthesized |" in readme
+    # the same folder again: every byte the same, the database's included
+    run_job(build_sample_project(out, force=True, trials=(trial,), cycles=2.2,
+                                 derived=derived))
+    assert _tree(out) == first
+
+
+def test_derived_trials_need_their_parent(tmp_path):
+    from gaitlab.errors import ParameterError
+
+    bad = SampleDerived("x", "not_a_trial", "retarget", {"scale": 0.9})
+    with pytest.raises(ParameterError, match="not_a_trial"):
+        run_job(build_sample_project(tmp_path / "p", trials=TRIALS[:1], derived=(bad,)))
+    assert not (tmp_path / "p").exists()
 
 
 def test_build_a_small_project(tmp_path):

@@ -1,9 +1,11 @@
-"""Whole-body resynthesis of subject01_walk1: the same character and another one.
+"""Whole-body resynthesis of subject01_walk1: the same character and other ones.
 
-The fast tests simulate one gait cycle; the ``slow`` ones the two cycles of the issue and
-record every number of the report.  The limits asserted are what gaitlab reaches today
-(see the report printed by ``gaitlab resynthesize``), not the issue's targets, most of
-which it does not meet yet: the root assist is large.
+Two gait cycles (the issue's test), whole-body inverse-dynamics control with the floor
+balancing the root (:mod:`gaitlab.synthesis.whole_body`).  Limits: the issue's targets
+where gaitlab meets them (joint RMSE <= 3 deg, pelvis <= 3 cm, no root assist at all,
+for the same character and two others; the round trip within 2 %); where it does not
+yet (feedback share <= 0.3, contact GRF r >= 0.95) the values reached today with a small
+margin -- see the report printed by ``gaitlab resynthesize``.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from gaitlab.errors import ParameterError
 from gaitlab.io import read_capture
 from gaitlab.jobs import run_job
 from gaitlab.synthesis.resynthesis import ResynthesisSettings, resynthesize_motion
+from gaitlab.synthesis.sample_project import CHARACTERS
 
 
 @pytest.fixture(scope="module")
@@ -34,28 +37,51 @@ def source(shared_data: Path):
 @pytest.fixture(scope="module")
 def same(source):
     cap, res = source
-    return run_job(resynthesize_motion(res, cap, ResynthesisSettings(cycles=1),
+    return run_job(resynthesize_motion(res, cap, ResynthesisSettings(cycles=2),
                                        analyse_result=False))
 
 
-def test_one_cycle_of_the_same_character(same):
+def test_two_cycles_of_the_same_character(same):
     rep = same.report
-    assert rep.cycles == 1 and rep.duration_s == pytest.approx(1.22, abs=0.03)
+    assert rep.cycles == 2 and rep.duration_s == pytest.approx(2.44, abs=0.06)
     assert rep.target_mass_kg == 72.6 and rep.grf_source == "plates"
-    assert rep.joint_rmse_deg < 3.5
+    assert rep.controller_mode == "whole_body"
+    # the issue's targets met (reached: 1.74 deg, 1.04 cm, no root assist at all)
+    assert rep.joint_rmse_deg < 3.0
     assert rep.pelvis_error_cm_rms < 3.0
-    assert 0.0 < rep.feedback_share < 0.8
-    # the help it needed is measured and reported, not hidden
-    assert rep.assist_force_rms_pct_bw > 1.0
-    assert rep.assist_torque_rms_nm > 0.0
-    assert rep.grf_vertical_r > 0.3
-    # gaitlab's own inverse dynamics of the resynthesised motion returns the applied
-    # torques (within the motion's bandwidth) and the assist as its root residual
+    assert rep.assist_force_rms_pct_bw == 0.0 and rep.assist_torque_rms_pct_bwl == 0.0
+    # it did not fall: one run, no assist needed
+    assert len(rep.attempts) == 1 and rep.attempts[0]["fell_at_s"] is None
+    assert rep.attempts[0]["assist_stiffness"] == 0.0
+    # not met yet (targets 0.3 and 0.95; reached 0.40 and 0.68)
+    assert 0.0 < rep.feedback_share < 0.45
+    assert rep.grf_vertical_r > 0.65
+    # the floor cannot balance all of the source's root force (its kinematics and plates
+    # disagree): 8 %BW, reported, not applied
+    assert 2.0 < rep.feedforward_root_residual_pct_bw < 12.0
+
+
+def test_the_round_trip_returns_the_applied_torques_and_contact_grf(same):
+    rep = same.report
     rt = rep.round_trip
+    # gaitlab's own inverse dynamics of the resynthesised motion: the applied torques
+    # (within the motion's bandwidth: 0.7 %), and no force on the pelvis beyond the
+    # contact forces (there was none: 1.6 N RMS, 0.2 %BW, left within the bandwidth)
     assert rt["torque_error_pct_of_rms_filtered"] < 2.0
     assert rt["torque_r"] > 0.99
-    assert rt["residual_vs_assist_force_rmse_n"] < 0.1 * rt["assist_force_rms_n"]
-    assert rep.realtime_factor > 1.0
+    assert rt["assist_force_rms_n"] == 0.0
+    assert rt["residual_vs_assist_force_rmse_n_filtered"] < 0.005 * 72.6 * 9.81
+    # gaitlab's GRF estimate from the simulated kinematics and the contact forces
+    ge = rep.grf_estimate_vs_contact
+    assert ge["total_vertical_r"] > 0.98
+    assert ge["total_vertical_r_vs_contact_plus_assist"] > 0.995
+
+
+def test_the_feet_carry_the_weight_and_the_plan_is_what_happened(same):
+    sim = same.simulation
+    fz = sim.contact_force["right"][:, 2] + sim.contact_force["left"][:, 2]
+    assert fz.mean() / (72.6 * 9.81) == pytest.approx(1.0, abs=0.06)
+    assert np.all(np.isfinite(sim.qpos))
 
 
 def test_the_new_capture_holds_markers_plates_and_joint_angles(same, source):
@@ -68,28 +94,43 @@ def test_the_new_capture_holds_markers_plates_and_joint_angles(same, source):
     assert [p.foot for p in new.force_plates] == ["right", "left"]
     up = new.lab_frame.up
     fz = sum(p.force @ up for p in new.force_plates)
-    assert 0.3 < np.mean(fz) / (72.6 * 9.81) < 1.3
+    assert 0.9 < np.mean(fz) / (72.6 * 9.81) < 1.1
     ja = new.metadata.extra["joint_angles"]
     assert "knee_angle_r" in ja["columns"]
     assert ja["values_deg"].shape == (ja["time"].size, len(ja["columns"]))
     params = same.parameters("subject01_walk1")
     json.dumps(params)
-    assert params["target"]["mass_kg"] == 72.6 and params["settings"]["cycles"] == 1
+    assert params["target"]["mass_kg"] == 72.6 and params["settings"]["cycles"] == 2
+    assert params["settings"]["controller"]["mode"] == "whole_body"
     assert "assist_stiffness" in params["settings"]["controller"]
+    json.dumps(same.report.to_dict())
 
 
-def test_another_character_walks_a_cycle(source):
+@pytest.mark.parametrize("who", ["scale 0.9, 55 kg", "sample character2"])
+def test_another_character_walks_two_cycles(source, who):
     cap, res = source
+    if who == "sample character2":  # the sample project's (female, 69.7 kg, 1.70 m)
+        _, mass, stature = CHARACTERS["character2"]
+        scale = stature / res.body.subject.stature_m
+    else:
+        scale, mass = 0.9, 55.0
     r = run_job(resynthesize_motion(
-        res, cap, ResynthesisSettings(cycles=1, scale=0.9, target_mass_kg=55.0),
+        res, cap, ResynthesisSettings(cycles=2, scale=scale, target_mass_kg=mass),
         analyse_result=False))
     rep = r.report
-    assert rep.target_mass_kg == 55.0 and rep.scale == 0.9
-    assert r.character.body.mass_kg == 55.0
-    assert rep.joint_rmse_deg < 5.0 and rep.pelvis_error_cm_rms < 4.0
-    # the target's stature and stride are 0.9 of the source's
+    assert rep.target_mass_kg == mass and rep.scale == scale
+    assert r.character.body.mass_kg == pytest.approx(mass)
     assert r.character.body.subject.stature_m == pytest.approx(
-        0.9 * res.body.subject.stature_m)
+        scale * res.body.subject.stature_m)
+    assert rep.duration_s == pytest.approx(2.44, abs=0.06)
+    # both walk the two cycles with no assist at all (x0.9 / 55 kg: 2.61 deg, 1.57 cm;
+    # character 2: 1.65 deg, 0.91 cm), feedback share 0.42 / 0.39, GRF r 0.70 / 0.68
+    assert rep.joint_rmse_deg < 3.0 and rep.pelvis_error_cm_rms < 3.0
+    assert len(rep.attempts) == 1 and rep.attempts[0]["fell_at_s"] is None
+    assert rep.assist_force_rms_pct_bw == 0.0
+    assert not any("stronger root assist" in n for n in rep.notes)
+    assert rep.feedback_share < 0.47 and rep.grf_vertical_r > 0.65
+    assert rep.round_trip["torque_error_pct_of_rms_filtered"] < 2.0
 
 
 def test_more_cycles_than_the_trial_holds_is_refused(source):
@@ -99,20 +140,14 @@ def test_more_cycles_than_the_trial_holds_is_refused(source):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("target", [(1.0, None), (0.9, 55.0)])
-def test_two_cycles(source, target, capsys):
+def test_the_new_trial_is_analysed_by_gaitlab(source, capsys):
     cap, res = source
-    scale, mass = target
-    r = run_job(resynthesize_motion(
-        res, cap, ResynthesisSettings(cycles=2, scale=scale, target_mass_kg=mass)))
+    r = run_job(resynthesize_motion(res, cap, ResynthesisSettings(cycles=2)))
     rep = r.report.to_dict()
     with capsys.disabled():
         keys = ("joint_rmse_deg", "pelvis_error_cm_rms", "pelvis_error_cm_max",
                 "feedback_share", "assist_force_rms_pct_bw", "assist_torque_rms_pct_bwl",
                 "grf_vertical_r", "grf_vertical_rmse_n_per_kg", "realtime_factor")
-        print("\nresynthesis", target, {k: rep[k] for k in keys}, rep["round_trip"],
+        print("\nresynthesis", {k: rep[k] for k in keys}, rep["round_trip"],
               rep["grf_estimate_vs_contact"]["total_vertical_r"])
-    assert rep["duration_s"] == pytest.approx(2.44, abs=0.06)
-    assert rep["joint_rmse_deg"] < 5.0 and rep["pelvis_error_cm_rms"] < 4.0
-    assert rep["round_trip"]["torque_error_pct_of_rms_filtered"] < 2.0
     assert "reconstruction_error_cm" in rep["analysis"]

@@ -26,9 +26,11 @@ from gaitlab.synthesis.resynthesis import (
     default_controller,
     gait_cycle_s,
     leg_length,
+    pd_controller,
     source_ground_reaction,
 )
 from gaitlab.synthesis.simulation import simulate
+from gaitlab.synthesis.whole_body import WholeBodyController, contact_feedforward
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +109,7 @@ def test_the_simulation_is_a_cancellable_job_with_progress(setup):
     *_, ref, ch, morph = setup
     smp = sample_reference(ch, ref, 0.0, 0.3)
     ff = feedforward(ch, smp, morph)
-    ctl = TrackingController(ch, smp, ff, default_controller(), 72.6, morph.leg_length_m)
+    ctl = TrackingController(ch, smp, ff, pd_controller(), 72.6, morph.leg_length_m)
     steps: list[Progress] = []
     sim = run_job(simulate(ch, ctl, smp), on_progress=steps.append)
     assert steps[0].fraction == 0.0 and steps[-1].fraction == 1.0 and len(steps) >= 6
@@ -118,7 +120,7 @@ def test_the_simulation_is_a_cancellable_job_with_progress(setup):
     assert np.abs(drop).max() < 0.03
     fz = sim.contact_force["right"][:, 2] + sim.contact_force["left"][:, 2]
     assert 0.6 < fz[50:].mean() / (72.6 * 9.81) < 1.6
-    ctl2 = TrackingController(ch, smp, ff, default_controller(), 72.6, morph.leg_length_m)
+    ctl2 = TrackingController(ch, smp, ff, pd_controller(), 72.6, morph.leg_length_m)
     calls = []
 
     def cancel() -> bool:
@@ -129,10 +131,105 @@ def test_the_simulation_is_a_cancellable_job_with_progress(setup):
         run_job(simulate(ch, ctl2, smp), is_cancelled=cancel)
 
 
+def test_contact_feedforward_lets_the_floor_balance_the_root(setup):
+    res, grf, source, floor, ref, ch, morph = setup
+    smp = sample_reference(ch, ref, 0.0, 0.6)
+    plain = feedforward(ch, smp, morph)
+    ff, forces = contact_feedforward(ch, smp, morph)
+    # the floor pushes (never pulls), within the friction cone, only under feet the
+    # source stood on, and carries about the body weight
+    assert (forces[:, :, 2] >= 0).all()
+    horiz = np.hypot(forces[:, :, 0], forces[:, :, 1])
+    assert (horiz <= 0.8 * forces[:, :, 2] + 1e-6).all()
+    for k, s in enumerate(("right", "left")):
+        assert (forces[smp.grf_force[s][:, 2] <= 20.0, k] == 0).all()
+    total = forces[:, :, 2].sum(axis=1)
+    measured = smp.grf_force["right"][:, 2] + smp.grf_force["left"][:, 2]
+    assert np.corrcoef(total, measured)[0, 1] > 0.9
+    # far less is left for a root assist than with the measured forces at their cop
+    rms = lambda r: float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1))))  # noqa: E731
+    assert rms(ff.residual) < 0.5 * rms(plain.residual)
+    # the torques are the inverse dynamics with those forces: what they and the residual
+    # leave of MuJoCo's inverse dynamics (contacts off) is Jc^T f, whose root rows are the
+    # floor's net force
+    m = ch.model
+    d = mujoco.MjData(m)
+    saved = int(m.opt.disableflags)
+    m.opt.disableflags = saved | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    try:
+        for k in (30, 150, 280):
+            d.qpos[:], d.qvel[:], d.qacc[:] = smp.qpos[k], smp.qvel[k], smp.qacc[k]
+            mujoco.mj_inverse(m, d)
+            qc = d.qfrc_inverse.copy()
+            qc[ch.dof_index] -= ff.torque[k]
+            qc[ch.root_dof] -= ff.residual[k]
+            np.testing.assert_allclose(qc[:3], forces[k].sum(axis=0), atol=1e-6)
+            assert np.abs(qc).max() > 100.0
+    finally:
+        m.opt.disableflags = saved
+
+
+def test_whole_body_control_keeps_the_walk_on_track_with_the_floor(setup):
+    *_, ref, ch, morph = setup
+    smp = sample_reference(ch, ref, 0.0, 0.5)
+    ff, _ = contact_feedforward(ch, smp, morph)
+    st = default_controller()
+    ctl = WholeBodyController(ch, smp, ff, st, 72.6, morph.leg_length_m)
+    sim = run_job(simulate(ch, ctl, smp))
+    assert np.isfinite(sim.qpos).all() and sim.n_steps == smp.n - 1
+    # tracking: joints within a few degrees, pelvis within a centimetre or two
+    err = np.degrees(sim.qpos[:, ch.qpos_index] - smp.qpos[1:, ch.qpos_index])
+    assert np.sqrt(np.mean(err ** 2)) < 2.0
+    assert np.abs(sim.qpos[:, :3] - smp.qpos[1:, :3]).max() < 0.03
+    # the contact forces MuJoCo produced are the ones the controller planned
+    planned = ctl.planned[:-1, :, 2].sum(axis=1)
+    real = sim.contact_force["right"][:, 2] + sim.contact_force["left"][:, 2]
+    assert np.abs(planned - real).mean() < 0.05 * 72.6 * 9.81
+    # the weak root assist stays small next to the body weight
+    assert np.sqrt(np.mean(np.sum(sim.assist[:, :3] ** 2, axis=1))) < 0.06 * 72.6 * 9.81
+
+
+def test_the_compiled_contact_solve_is_the_numpy_one(setup):
+    *_, ref, ch, morph = setup
+    smp = sample_reference(ch, ref, 0.55, 0.25)  # heel strike and double support
+    ff, _ = contact_feedforward(ch, smp, morph)
+    runs = []
+    for compiled in (True, False):
+        st = replace(default_controller(), compiled=compiled)
+        ctl = WholeBodyController(ch, smp, ff, st, 72.6, morph.leg_length_m)
+        assert ctl._compiled == compiled
+        sim = run_job(simulate(ch, ctl, smp))
+        runs.append((sim.torque, ctl.planned))
+    np.testing.assert_allclose(runs[0][0], runs[1][0], atol=1e-6)
+    np.testing.assert_allclose(runs[0][1], runs[1][1], atol=1e-6)
+    total = runs[0][1][:-1, :, 2].sum(axis=1)  # the feet carried the body
+    assert 0.8 < total.mean() / (72.6 * 9.81) < 1.2
+
+
+def test_split_steps_equal_mj_step(setup):
+    *_, ref, ch, morph = setup
+    m = ch.model
+    smp = sample_reference(ch, ref, 0.0, 0.05)
+    a, b = mujoco.MjData(m), mujoco.MjData(m)
+    for d in (a, b):
+        d.qpos[:], d.qvel[:] = smp.qpos[0], smp.qvel[0]
+        d.ctrl[:] = 5.0
+        mujoco.mj_forward(m, d)
+    for _ in range(20):
+        mujoco.mj_step(m, a)
+        mujoco.mj_step1(m, b)
+        mujoco.mj_step2(m, b)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+
+
 def test_settings_are_validated():
     with pytest.raises(ParameterError, match="joint_stiffness"):
         ControllerSettings(joint_stiffness=-1).validate()
     with pytest.raises(ParameterError, match="normalise"):
         ControllerSettings(normalise="height").validate()
+    with pytest.raises(ParameterError, match="controller mode"):
+        ControllerSettings(mode="magic").validate()
+    with pytest.raises(ParameterError, match="root_frequency_hz"):
+        ControllerSettings(root_frequency_hz=0.0).validate()
     with pytest.raises(ParameterError, match="contact timeconst"):
         ContactSettings(timeconst_s=5.0).validate()

@@ -254,6 +254,28 @@ class ControllerSettings:
     of driving the foot into the floor);
     balance_interval: steps between two balance updates; normalise: ``mass`` (the
     method's) or ``dimensionless`` (Hof 1996) for the feedforward.
+
+    mode: ``pd`` (this module's :class:`TrackingController`) or ``whole_body``
+    (:class:`gaitlab.synthesis.whole_body.WholeBodyController`: inverse dynamics with
+    the floor balancing the root).  Its settings: joint_frequency_hz / root_frequency_hz
+    / damping_ratio: the desired-acceleration PD (Hz, critically damped at 1);
+    actuator_gain: share of that PD also inside the actuators (0: none);
+    contact_friction: usable friction; contact_margin_m: a sphere this close to the
+    floor can push (0: touching only); moment_arm_m / grf_ridge: the feedforward's
+    contact solve; dynamics_weight (per N), contact_weight (per m/s²), root_weight,
+    min_tracking_weight, stance_leg_weight, sphere_ridge / swing_contact_ridge (per N,
+    towards each foot's reference force shared evenly), force_weight (per foot total),
+    contact_damping (1/s), contact_jacdot: the least squares' rows;
+    separation_speed_m_s / release_load_fraction: a touching sphere rising faster is
+    let go (only while its foot unloads below that fraction of body weight, if > 0);
+    swing_contact_weight: factor on the contact rows of a foot the reference swings;
+    sphere_force_cap_bw: largest normal force per sphere; landing_weight /
+    landing_frequency_hz: rows driving a reference-stance sphere onto the floor;
+    cop_prior / cop_prior_blend / cop_prior_softening_m: share the reference force by
+    the reference centre of pressure; feedforward: ``measured_grf``
+    (:func:`~gaitlab.synthesis.whole_body.contact_feedforward`) or ``planned``
+    (:func:`~gaitlab.synthesis.whole_body.planned_feedforward`); compiled: use the
+    compiled solve when the options allow.
     """
 
     joint_stiffness: float = 1.0
@@ -271,6 +293,37 @@ class ControllerSettings:
     balance_interval: int = 4
     normalise: str = "mass"
     early_contact_gain: float = 1.0
+    mode: str = "pd"
+    joint_frequency_hz: float = 6.0
+    root_frequency_hz: float = 1.5
+    damping_ratio: float = 1.0
+    actuator_gain: float = 1.0
+    contact_friction: float = 0.8
+    contact_margin_m: float = 0.0
+    moment_arm_m: float = 0.1
+    grf_ridge: float = 0.05
+    dynamics_weight: float = 10.0
+    contact_weight: float = 100.0
+    contact_damping: float = 50.0
+    force_weight: float = 0.0
+    root_weight: float = 3.0
+    min_tracking_weight: float = 1.0
+    stance_leg_weight: float = 1.0
+    contact_jacdot: bool = True
+    separation_speed_m_s: float = 0.02
+    sphere_ridge: float = 0.1
+    release_load_fraction: float = 0.0
+    swing_contact_ridge: float = 0.1
+    swing_contact_weight: float = 1.0
+    sphere_force_cap_bw: float = 100.0
+    landing_weight: float = 0.0
+    cop_prior: bool = False
+    cop_prior_blend: float = 0.5
+    cop_prior_softening_m: float = 0.05
+    feedforward: str = "measured_grf"
+    compiled: bool = True
+    torque_weight: float = 0.0
+    landing_frequency_hz: float = 5.0
 
     def validate(self) -> ControllerSettings:
         for name in ("joint_stiffness", "damping_time_s", "arm_frequency_hz",
@@ -290,6 +343,24 @@ class ControllerSettings:
                                  "a factor in (0, 1]")
         if self.normalise not in ("mass", "dimensionless"):
             raise ParameterError("normalise", self.normalise, "mass or dimensionless")
+        if self.feedforward not in ("planned", "measured_grf"):
+            raise ParameterError("feedforward", self.feedforward, "planned or measured_grf")
+        if self.mode not in ("pd", "whole_body"):
+            raise ParameterError("controller mode", self.mode, "pd or whole_body")
+        for name in ("joint_frequency_hz", "root_frequency_hz", "damping_ratio",
+                     "contact_friction", "moment_arm_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+                raise ParameterError(name, v, "a finite positive number")
+        for name in ("actuator_gain", "contact_margin_m", "grf_ridge", "dynamics_weight",
+                     "contact_weight", "contact_damping", "force_weight", "root_weight",
+                     "min_tracking_weight", "stance_leg_weight", "sphere_ridge",
+                     "release_load_fraction", "swing_contact_ridge",
+                     "swing_contact_weight", "sphere_force_cap_bw", "landing_weight",
+                     "landing_frequency_hz"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
+                raise ParameterError(name, v, "a finite non-negative number")
         return self
 
     @property

@@ -11,10 +11,14 @@ new ``resynthesized`` trial) are jobs yielding :class:`~gaitlab.jobs.Progress`:
    re-planted, contact spheres calibrated;
 3. the target character: the source scaled (``scale``) to ``target_mass_kg``
    (:func:`gaitlab.synthesis.mujoco_model.scale_character`), its MuJoCo model;
-4. the feedforward: MuJoCo's inverse dynamics of the source given its ground reaction,
-   normalised (per kg, or dimensionless) and multiplied back for the target
-   (:mod:`gaitlab.synthesis.controller`);
-5. the simulation (:mod:`gaitlab.synthesis.simulation`) over ``cycles`` gait cycles;
+4. the feedforward: MuJoCo's inverse dynamics of the source with the floor's forces at
+   the sole spheres chosen to balance the root, regularised towards its ground reaction
+   (:func:`gaitlab.synthesis.whole_body.contact_feedforward`), normalised (per kg, or
+   dimensionless) and multiplied back for the target;
+5. the simulation (:mod:`gaitlab.synthesis.simulation`) over ``cycles`` gait cycles,
+   with whole-body inverse-dynamics control (:mod:`gaitlab.synthesis.whole_body`) and no
+   root assist; a run that falls is repeated with a root assist, weakest first
+   (:data:`ASSIST_ESCALATION`), every run listed in the report's ``attempts``;
 6. the result: the simulated motion as a capture (virtual markers at the source's marker
    positions, the contact forces as virtual plates of type 0, the joint angles in the
    metadata), and a :class:`ResynthesisReport`: tracking errors against the source,
@@ -32,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from gaitlab.capture.model import Capture, CaptureMetadata, ForcePlate, LabFrame, Markers
-from gaitlab.errors import ParameterError
+from gaitlab.errors import ParameterError, PhysicsError
 from gaitlab.jobs import Job, Progress
 from gaitlab.synthesis.controller import (
     ControllerSettings,
@@ -66,6 +70,8 @@ __all__ = [
     "resynthesize_motion",
     "resynthesize",
     "default_controller",
+    "pd_controller",
+    "ASSIST_ESCALATION",
     "body_motion_of",
     "applied_torques",
     "leg_length",
@@ -80,8 +86,42 @@ ROUND_TRIP_CUTOFF_HZ = 50.0
 
 
 def default_controller() -> ControllerSettings:
-    """The controller gaitlab resynthesises with unless told otherwise (measured on
-    ``subject01_walk1``; see ``docs`` and the report for what each part contributes)."""
+    """The controller gaitlab resynthesises with unless told otherwise: whole-body
+    inverse dynamics with the floor balancing the root
+    (:mod:`gaitlab.synthesis.whole_body`), no root assist (a run that falls is repeated
+    with the weakest assist of :data:`ASSIST_ESCALATION` that keeps it up, reported).
+
+    The gains were chosen by a random search on ``subject01_walk1`` (two cycles, three
+    characters: the source, x0.9 at 55 kg and the sample's character 2), keeping the
+    setting with which all three walk without any assist; the simulation is sensitive
+    to them (many neighbouring settings fall), which is why a fall is retried."""
+    return ControllerSettings(
+        mode="whole_body", balance_interval=1, joint_frequency_hz=4.7,
+        root_frequency_hz=4.0447, damping_ratio=1.0, actuator_gain=0.0,
+        contact_margin_m=0.0, root_weight=1.8036, min_tracking_weight=0.4586,
+        contact_weight=244.0413, force_weight=0.0, sphere_ridge=0.1305,
+        swing_contact_ridge=0.1305, swing_contact_weight=1.0, contact_damping=26.963,
+        release_load_fraction=0.25, separation_speed_m_s=0.0386,
+        assist_stiffness=0.0, assist_damping=0.0, assist_rot_stiffness=0.0,
+        assist_rot_damping=0.0)
+
+
+#: Root-assist gains (stiffness N/m per kg, damping N·s/m per kg, rotational stiffness x
+#: m g l per rad, rotational damping x m g l per rad/s) tried in turn, weakest first,
+#: when a whole-body resynthesis falls (the last resort, reported in ``attempts``).
+ASSIST_ESCALATION = ((20.0, 5.0, 0.2, 0.02), (50.0, 10.0, 0.5, 0.05),
+                     (100.0, 15.0, 1.0, 0.1), (200.0, 20.0, 2.0, 0.1),
+                     (400.0, 30.0, 3.0, 0.1))
+
+
+def _escalated(c: ControllerSettings, gains) -> ControllerSettings:
+    ka, da, kr, dr = gains
+    return replace(c, assist_stiffness=ka, assist_damping=da, assist_rot_stiffness=kr,
+                   assist_rot_damping=dr)
+
+
+def pd_controller() -> ControllerSettings:
+    """The earlier joint-PD controller (feedforward + joint PD + root assist)."""
     return ControllerSettings(
         joint_stiffness=1.0, damping_time_s=0.05, arm_frequency_hz=4.0,
         com_stiffness=0.0, com_damping=0.0, pelvis_stiffness=0.0, pelvis_damping=0.0,
@@ -98,19 +138,22 @@ class ResynthesisSettings:
     relative to the source (0.5-2.0); cycles: gait cycles to simulate (from the first
     frame, or ``start_s``); timestep_s: MuJoCo's step; record_rate_hz: frame rate of the
     new trial's markers (None: the source's); contact / reference / controller /
-    simulation: the parts' own settings.
+    simulation: the parts' own settings; escalate_assist: a whole-body resynthesis that
+    falls is run again with a stronger root assist (:data:`ASSIST_ESCALATION`; the
+    report's ``attempts`` and notes say so).
     """
 
     target_mass_kg: float | None = None
     scale: float = 1.0
     cycles: int = 2
     start_s: float | None = None
-    timestep_s: float = 0.001
+    timestep_s: float = 0.002
     record_rate_hz: float | None = None
-    contact: ContactSettings = field(default_factory=lambda: ContactSettings(timeconst_s=0.04))
+    contact: ContactSettings = field(default_factory=lambda: ContactSettings(timeconst_s=0.02))
     reference: ReferenceSettings = field(default_factory=ReferenceSettings)
     controller: ControllerSettings = field(default_factory=default_controller)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    escalate_assist: bool = True
 
     def validate(self) -> ResynthesisSettings:
         if self.target_mass_kg is not None and not (np.isfinite(self.target_mass_kg)
@@ -250,6 +293,13 @@ class ResynthesisReport:
     clipped_cop_frames: int
     analysis: dict = field(default_factory=dict)
     notes: tuple = ()
+    #: ``whole_body`` (inverse dynamics with contact forces) or ``pd`` (joint PD).
+    controller_mode: str = "pd"
+    #: RMS root force (% source body weight) the feedforward's contact forces could not
+    #: provide (not applied; with ``pd``: the residual of the measured GRF).
+    feedforward_root_residual_pct_bw: float = float("nan")
+    #: each simulation run: its assist stiffness and when it fell (None: it did not).
+    attempts: tuple = ()
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -412,6 +462,9 @@ def _round_trip(ch: MjCharacter, sim: SimulationResult, q: np.ndarray, rate: flo
                                                            axis=1)))),
         "residual_vs_assist_force_rmse_n": _rmse(loads.residual_force[inner],
                                                  assist[inner, :3]),
+        "residual_vs_assist_force_rmse_n_filtered": _rmse(
+            _lowpass(loads.residual_force, rate, ROUND_TRIP_CUTOFF_HZ)[inner],
+            _lowpass(assist[:, :3], rate, ROUND_TRIP_CUTOFF_HZ)[inner]),
     }
     support = detect_support(bm)
     est = estimate_grf(bm, support)
@@ -532,20 +585,66 @@ def resynthesize_motion(result, capture: Capture, settings: ResynthesisSettings 
     tgt_morph = Morphology(target_mass, source_leg * s)
     yield Progress(0.1, "feedforward (MuJoCo inverse dynamics)")
     src_samples = sample_reference(src, ref, t0, duration)
-    ff_src = feedforward(src, src_samples, src_morph, settings.reference.contact_threshold_n)
+    whole_body = settings.controller.mode == "whole_body"
+    if whole_body:
+        from gaitlab.synthesis.whole_body import (
+            ContactForceSolver,
+            WholeBodyController,
+            contact_feedforward,
+            planned_feedforward,
+        )
+
+        c = settings.controller
+        if c.feedforward == "planned":
+            ff_src, _ = planned_feedforward(src, src_samples, src_morph, c, body0.mass_kg,
+                                            source_leg)
+        else:
+            ff_src, _ = contact_feedforward(
+                src, src_samples, src_morph,
+                ContactForceSolver(src, friction=c.contact_friction, ridge=c.grf_ridge),
+                settings.reference.contact_threshold_n)
+    else:
+        ff_src = feedforward(src, src_samples, src_morph,
+                             settings.reference.contact_threshold_n)
     ff = ff_src.for_character(settings.controller.normalise, tgt_morph)
     samples = src_samples if tgt is src else sample_reference(tgt, ref, t0, duration,
                                                               root_scale=s)
-    controller = TrackingController(tgt, samples, ff, settings.controller, target_mass,
-                                    tgt_morph.leg_length_m)
-    job = simulate(tgt, controller, samples, settings.simulation)
-    while True:
+    # a whole-body resynthesis that falls is retried with a stronger root assist (the
+    # last resort, reported); a joint-PD one is run once with its own settings
+    tries = [settings.controller]
+    if whole_body and settings.escalate_assist:
+        tries += [_escalated(settings.controller, g) for g in ASSIST_ESCALATION
+                  if g[0] > settings.controller.assist_stiffness]
+    attempts: list[dict] = []
+    sim = None
+    for k, ctl_settings in enumerate(tries):
+        if whole_body:
+            controller = WholeBodyController(tgt, samples, ff, ctl_settings, target_mass,
+                                             tgt_morph.leg_length_m,
+                                             ref_force_scale=target_mass / body0.mass_kg)
+        else:
+            controller = TrackingController(tgt, samples, ff, ctl_settings, target_mass,
+                                            tgt_morph.leg_length_m)
+        job = simulate(tgt, controller, samples, settings.simulation)
+        lo, span = 0.15 + 0.6 * k / len(tries), 0.6 / len(tries)
         try:
-            p = next(job)
-        except StopIteration as stop:
-            sim = stop.value
-            break
-        yield Progress(0.15 + 0.6 * p.fraction, p.message)
+            while True:
+                try:
+                    p = next(job)
+                except StopIteration as stop:
+                    sim = stop.value
+                    break
+                yield Progress(lo + span * p.fraction, p.message)
+        except PhysicsError as exc:
+            attempts.append({"assist_stiffness": ctl_settings.assist_stiffness,
+                             "fell_at_s": exc.time_s, "problem": str(exc)})
+            if k == len(tries) - 1:
+                raise
+            continue
+        attempts.append({"assist_stiffness": ctl_settings.assist_stiffness,
+                         "fell_at_s": None})
+        break
+    settings = replace(settings, controller=ctl_settings)
     yield Progress(0.76, "report")
     q = tgt.q_from_qpos(sim.qpos)
     report_kwargs = _tracking(tgt, samples, sim, ff, grf, ref, result, body, t0, s)
@@ -557,15 +656,29 @@ def resynthesize_motion(result, capture: Capture, settings: ResynthesisSettings 
     notes = list(ref.notes)
     if settings.controller.uses_assist:
         notes.append("a root assist acted on the pelvis (see assist_* numbers)")
+    if len(attempts) > 1:
+        fell = ", ".join(f"at {a['fell_at_s']:.2f} s" for a in attempts[:-1])
+        notes.append(f"the simulation fell {len(attempts) - 1} time(s) ({fell}) "
+                     "and was run again with a stronger root assist (assist_stiffness "
+                     f"{settings.controller.assist_stiffness:g} N/m/kg)")
     if analyse_result:
         yield Progress(0.85, "gaitlab's analysis of the new trial")
         analysis_summary = _analyse_new(cap, result)
+    bw_src = body0.mass_kg * GRAVITY_M_S2
+    ff_res = float(np.sqrt(np.mean(np.sum(ff_src.residual[:, :3] ** 2, axis=1))))
+    if whole_body:
+        notes.append("feedforward: inverse dynamics with the floor balancing the root "
+                     f"(contact forces solved per step); the floor could not provide "
+                     f"{100 * ff_res / bw_src:.1f} %BW RMS of the reference's root force")
     report = ResynthesisReport(
+        controller_mode=settings.controller.mode,
+        feedforward_root_residual_pct_bw=100 * ff_res / bw_src,
         duration_s=duration, cycles=settings.cycles, source_mass_kg=body0.mass_kg,
         target_mass_kg=target_mass, scale=s, grf_source=grf_source, round_trip=rt,
         grf_estimate_vs_contact=ge, reference=ref.report,
         realtime_factor=sim.realtime_factor, clipped_cop_frames=ff_src.clipped_frames,
-        analysis=analysis_summary, notes=tuple(notes), **report_kwargs)
+        analysis=analysis_summary, notes=tuple(notes), attempts=tuple(attempts),
+        **report_kwargs)
     yield Progress(1.0, "done")
     return Resynthesis(settings, tgt, ref, samples, ff, sim, cap, report, q)
 

@@ -12,7 +12,9 @@ under four consecutive stances.
 
 The project folder (``sample_data/`` of the repository by default)::
 
-    gaitlab.db, originals/, trials/      the gaitlab project (the five C3D imported)
+    gaitlab.db, originals/, trials/      the gaitlab project (the five C3D imported, and
+                                         the trials derived from them)
+    analyses/                            the derived trials' analyses and reports
     truth/<trial>.npz, truth/<trial>.json  ground truth and how each trial was made
     truth/index.json                     the trials, subjects, conventions
     README.md                            what all this is
@@ -29,11 +31,16 @@ and ``joint_moment_<j>_nm`` (parent on child, lab axes, about the joint centre),
 ``joint_moment_local_<j>_nm`` (child axes) and ``joint_angles_<j>_rad`` (``Ry Rx Rz``);
 ``root_residual`` (free-joint generalised force left over, N and N·m).
 
-Regenerating gives bit-identical C3D files and truth files (fixed seeds, rounding before
-float32, deterministic zip entries); the project index uses a fixed clock and counted
-folder tokens (:class:`ReproducibleProject`).  The trials' ``arrays.npz`` are written by
-:mod:`gaitlab.database.capture_store` with the current time in their zip entries, so
-those bytes differ between runs (their content does not).
+The derived trials (:mod:`~gaitlab.synthesis.sample_derived`): two adaptations and two
+resyntheses of the captures, made with the commands' own jobs, so that the database shows
+the whole cycle (captures, adaptations, resyntheses).
+
+Regenerating in the same folder gives the same bytes: C3D and truth files (fixed seeds,
+rounding before float32, deterministic zip entries), the trials' ``arrays.npz``
+(:mod:`gaitlab.database.npz_file`), the project index (a fixed clock, counted folder
+tokens and a final ``VACUUM``: :class:`ReproducibleProject`), the derived trials
+(deterministic jobs; a resynthesis' machine-dependent speed is left out of its report).
+The folder's absolute path is recorded as the imported files' source path.
 """
 
 from __future__ import annotations
@@ -54,6 +61,7 @@ from gaitlab.errors import ParameterError, ProjectError
 from gaitlab.jobs import Job, Progress
 from gaitlab.synthesis.sample_c3d import PlateSpec, plate_analog_labels, plate_channels, write_c3d
 from gaitlab.synthesis.sample_character import Character, make_character
+from gaitlab.synthesis.sample_derived import DERIVED, SampleDerived, derive_trial, derived_readme
 from gaitlab.synthesis.sample_gait import (
     ANGLE_CONVENTIONS,
     JOINTS,
@@ -386,6 +394,12 @@ class ReproducibleProject(Project):
         self._tokens = getattr(self, "_tokens", 0) + 1
         return f"{self._tokens:012d}"
 
+    def compact(self) -> None:
+        """Rewrite the database file from its content alone (SQLite's ``VACUUM``), so
+        that its bytes do not depend on how earlier writes left its pages (a row
+        replaced by a shorter one: a resynthesis' report without its speed)."""
+        self.conn.execute("VACUUM")
+
 
 def _readme(results: list[TrialResult]) -> str:
     rows = "\n".join(
@@ -431,13 +445,26 @@ measured values.  The data stay exactly consistent with the motion.
 
 def build_sample_project(out: str | Path | None = None, *, force: bool = False,
                          trials: tuple[SampleTrial, ...] = TRIALS,
-                         cycles: float | None = None) -> Job[dict[str, Any]]:
+                         cycles: float | None = None,
+                         derived: tuple[SampleDerived, ...] | None = None,
+                         ) -> Job[dict[str, Any]]:
     """Build the sample project in ``out`` (default :func:`default_sample_dir`).
+
+    derived: the trials derived from the captures (default
+    :data:`~gaitlab.synthesis.sample_derived.DERIVED` when ``trials`` is the whole set,
+    else none); each one's parent must be among ``trials``.
 
     ``out`` must be new or empty; with ``force`` an existing gaitlab project there is
     replaced (a folder that is not a project is never removed).  Yields
     :class:`~gaitlab.jobs.Progress`; returns a summary (trials, files, checks).
     """
+    if derived is None:
+        derived = DERIVED if trials == TRIALS else ()
+    names = {t.name for t in trials}
+    for d in derived:
+        if d.parent not in names:
+            raise ParameterError("derived trial parent", d.parent,
+                                 "one of the sample's trials: " + ", ".join(sorted(names)))
     root = Path(out) if out is not None else default_sample_dir()
     root = root.absolute()
     if root.exists() and any(root.iterdir()):
@@ -447,7 +474,11 @@ def build_sample_project(out: str | Path | None = None, *, force: bool = False,
         if not (root / DB_NAME).is_file():
             raise ProjectError(f"{root}: not a gaitlab project; refusing to replace it")
         remove_path(root)
-    total = len(trials) + 1
+    # progress: a capture counts 1, an adaptation 1, a resynthesis 3 (measured shares)
+    weights = [1.0] * len(trials) + [3.0 if d.method == "resynthesize" else 1.0
+                                     for d in derived]
+    total = sum(weights) + 1.0
+    done = np.concatenate([[0.0], np.cumsum(weights)]) / total
     yield Progress(0.0, "creating the project")
     project = ReproducibleProject.create(root, name="gaitlab sample (synthetic)")
     staging = root / ".staging"
@@ -460,7 +491,7 @@ def build_sample_project(out: str | Path | None = None, *, force: bool = False,
         truth_dir = root / "truth"
         truth_dir.mkdir()
         for i, trial in enumerate(trials):
-            yield Progress(i / total, f"{trial.name}: motion, physics, C3D")
+            yield Progress(float(done[i]), f"{trial.name}: motion, physics, C3D")
             res = generate_trial(trial, staging, cycles=cycles)
             rec = project.import_capture_file(res.c3d_path, subject=trial.character,
                                               name=trial.name)
@@ -471,6 +502,11 @@ def build_sample_project(out: str | Path | None = None, *, force: bool = False,
             write_npz(truth_dir / f"{trial.name}.npz", _compact(res.truth))
             (truth_dir / f"{trial.name}.json").write_bytes(_json_bytes(res.info))
             results.append(res)
+        made: list[dict[str, Any]] = []
+        for k, spec in enumerate(derived, start=len(trials)):
+            yield Progress(float(done[k]), f"{spec.name}: {spec.method}")
+            made.append((yield from derive_trial(project, spec, float(done[k]),
+                                                 float(done[k + 1]))))
         index = {
             "generator_version": GENERATOR_VERSION,
             "method": "Pronost & Dumont (2007) table 1",
@@ -479,16 +515,19 @@ def build_sample_project(out: str | Path | None = None, *, force: bool = False,
             "trials": [{"name": r.trial.name, "character": r.trial.character,
                         "style": r.trial.style, "seed": r.trial.seed,
                         "c3d_sha256": r.info["c3d_sha256"]} for r in results],
+            "derived": made,
             "axes": "lab: X forward, Y left, Z up (the C3D's); SI units",
         }
         (truth_dir / "index.json").write_bytes(_json_bytes(index))
-        (root / "README.md").write_text(_readme(results), encoding="utf-8")
+        (root / "README.md").write_text(_readme(results) + derived_readme(made),
+                                        encoding="utf-8")
+        project.compact()
     finally:
         project.close()
         if staging.exists():
             remove_path(staging)
     yield Progress(1.0, "done")
-    return {"root": str(root), "trials": [r.info for r in results]}
+    return {"root": str(root), "trials": [r.info for r in results], "derived": made}
 
 
 def _read_back(capture, res: TrialResult) -> dict[str, Any]:

@@ -150,7 +150,7 @@ def simulate(ch: MjCharacter, controller: TrackingController, samples: Reference
                                  mujoco.mjtWarning.mjWARN_CONTACTFULL,
                                  mujoco.mjtWarning.mjWARN_CNSTRFULL)]
     warn_names = {int(v): k for k, v in mujoco.mjtWarning.__members__.items()}
-    step = mujoco.mj_step
+    step1, step2 = mujoco.mj_step1, mujoco.mj_step2
     post = mujoco.mj_rnePostConstraint
     contact = {"right": False, "left": False}
     wall = 0.0
@@ -160,6 +160,8 @@ def simulate(ch: MjCharacter, controller: TrackingController, samples: Reference
         stop = min(n, i + chunk)
         clock = time_module.perf_counter()
         for k in range(i, stop):  # the physics loop: one MuJoCo step per iteration
+            # step1: kinematics, inertia, bias forces and contacts of the current state
+            step1(m, d)
             if k % interval == 0:
                 if k:
                     contact["right"] = ext[k - 1, 0, 5] > 20.0
@@ -168,7 +170,7 @@ def simulate(ch: MjCharacter, controller: TrackingController, samples: Reference
             d.ctrl[:] = controller.ctrl(k)
             d.qfrc_applied[rd] = controller.assist
             damping[k] = m.actuator_biasprm[:, 2]
-            step(m, d)
+            step2(m, d)
             # contact wrenches of the step (its starting state's contacts): one call
             post(m, d)
             qpos[k] = d.qpos
