@@ -12,7 +12,6 @@ nothing).
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,6 @@ from gaitlab_ui.adaptation_dialogs import (
     stick_figure,
 )
 from gaitlab_ui.main_window import MainWindow
-from gaitlab_ui.settings import AppSettings
 from gaitlab_ui.study_dialog import TABLE_COLUMNS, StudyDialog
 from PySide6.QtCore import Qt
 
@@ -35,27 +33,12 @@ from gaitlab.errors import ParameterError
 
 pytestmark = pytest.mark.gui
 
-SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
 TRIAL = "character1_erect_1"  # character1: 74.0 kg, 1.8 m (sample_data/README.md)
 
 
 @pytest.fixture
-def project_dir(tmp_path) -> Path:
-    root = tmp_path / "sample"
-    shutil.copytree(SAMPLE, root)
-    return root
-
-
-@pytest.fixture
-def window(qtbot, tmp_path):
-    w = MainWindow(AppSettings(tmp_path / "settings.ini"), restore=False)
-    w.resize(1400, 900)
-    qtbot.addWidget(w)
-    w.show()
-    yield w
-    w.close()  # closes the dialogs, stops their workers, closes the project
-    w.deleteLater()
-    qtbot.wait(10)
+def project_dir(sample_copy) -> Path:
+    return sample_copy
 
 
 def _select(window: MainWindow, project_dir: Path, name: str = TRIAL) -> int:

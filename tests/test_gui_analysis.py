@@ -19,7 +19,6 @@ from gaitlab_ui.analysis_runner import analysis_job
 from gaitlab_ui.analysis_tables import STAT_COLUMNS, fmt
 from gaitlab_ui.compare_view import align
 from gaitlab_ui.main_window import MainWindow
-from gaitlab_ui.settings import AppSettings
 
 from gaitlab.database.importer import import_files
 from gaitlab.database.project import Project
@@ -61,20 +60,6 @@ def fresh_dir(base_dir, tmp_path) -> Path:
     return root
 
 
-def _destroy(qtbot, w: MainWindow) -> None:
-    w.close()
-    w.deleteLater()
-    qtbot.wait(10)
-
-
-@pytest.fixture
-def window(qtbot, tmp_path):
-    w = MainWindow(AppSettings(tmp_path / "settings.ini"), restore=False)
-    w.resize(1400, 900)
-    qtbot.addWidget(w)
-    w.show()
-    yield w
-    _destroy(qtbot, w)
 
 
 def _table(table) -> list[list[str]]:

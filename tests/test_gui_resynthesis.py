@@ -12,7 +12,6 @@ the middle of one (which must not wait for the run's thread to time out).
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -23,38 +22,16 @@ from gaitlab_ui.settings import AppSettings
 from PySide6.QtCore import Qt
 
 from gaitlab.database.project import Project
-from gaitlab.synthesis.sample_project import default_sample_dir
 
 pytestmark = pytest.mark.gui
 
-SAMPLE = default_sample_dir()
 SOURCE = "character1_erect_1"
 OTHER = "character2_erect"
 
 
 @pytest.fixture
-def project_dir(tmp_path) -> Path:
-    if not (SAMPLE / "gaitlab.db").is_file():
-        pytest.skip("sample_data/ not generated (run `gaitlab sample`)")
-    root = tmp_path / "sample"
-    shutil.copytree(SAMPLE, root, ignore=shutil.ignore_patterns("*-wal", "*-shm"))
-    return root
-
-
-def _destroy(qtbot, w: MainWindow) -> None:
-    w.close()
-    w.deleteLater()
-    qtbot.wait(10)
-
-
-@pytest.fixture
-def window(qtbot, tmp_path):
-    w = MainWindow(AppSettings(tmp_path / "settings.ini"), restore=False)
-    w.resize(1400, 900)
-    qtbot.addWidget(w)
-    w.show()
-    yield w
-    _destroy(qtbot, w)
+def project_dir(sample_copy) -> Path:
+    return sample_copy
 
 
 def _dialog(window: MainWindow, project_dir: Path) -> ResynthesisDialog:

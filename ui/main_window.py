@@ -52,6 +52,7 @@ from .plots import PlotPanel
 from .project_browser import ProjectBrowser, trial_mass_kg
 from .scene_view import CAMERA_PRESETS, SceneView
 from .settings import AppSettings
+from .slots import reported
 from .stored_analysis import describe, kinematics_settings, latest_complete, load_stored_analysis
 from .time_cursor import TimeCursor
 from .trial_info import TrialInfoPanel
@@ -498,13 +499,8 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ trials
 
     def _on_trial_activated(self, trial_id: int) -> None:
-        try:
+        with reported(self.show_message, f"cannot open trial {trial_id}"):
             self.open_trial(trial_id)
-        except GaitlabError as e:
-            self.show_message(str(e))
-        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
-            log.exception("could not open trial %s", trial_id)
-            self.show_message(f"cannot open trial {trial_id}: {type(e).__name__}: {e}")
 
     def open_trial(self, ref: int | str) -> TrialView:
         """Open a trial of the project (by id or name) in every view.
@@ -615,15 +611,10 @@ class MainWindow(QMainWindow):
         if len(ids) != 1:
             self.show_message("analyse one trial at a time (select two or more to compare)")
             return
-        try:
+        with reported(self.show_message, "cannot analyse"):
             if self.trial is None or self.trial.id != ids[0]:
                 self.open_trial(int(ids[0]))
             self.analyse()
-        except GaitlabError as e:
-            self.show_message(str(e))
-        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
-            log.exception("could not analyse")
-            self.show_message(f"cannot analyse: {type(e).__name__}: {e}")
 
     def analyse(self):
         """Show the analysis panel and analyse the open trial in the background with its
@@ -713,30 +704,20 @@ class MainWindow(QMainWindow):
 
     def compare_trials(self, ids: list) -> None:
         """Show the compare view with the trials ``ids`` (two or more)."""
-        try:
+        with reported(self.show_message, "comparison failed"):
             self.compare.set_trials([int(i) for i in ids])
             self.tabs.setCurrentWidget(self.compare)
-        except GaitlabError as e:
-            self.show_message(str(e))
-        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
-            log.exception("comparison failed")
-            self.show_message(f"comparison failed: {type(e).__name__}: {e}")
 
     def show_comparison(self, source_id: int, derived_id: int) -> None:
         """Open the compare view with ``source_id`` (the reference) and ``derived_id``
         (a trial made from it), re-reading the project's trials first."""
-        try:
+        with reported(self.show_message, "comparison failed"):
             self.browser.refresh()
             self._update_project_label()
             self.compare.refresh_trials()
             self.compare.set_trials([int(source_id), int(derived_id)],
                                     reference=int(source_id))
             self.tabs.setCurrentWidget(self.compare)
-        except GaitlabError as e:
-            self.show_message(str(e))
-        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
-            log.exception("comparison failed")
-            self.show_message(f"comparison failed: {type(e).__name__}: {e}")
 
     # ------------------------------------------------------------------ adaptation
 
@@ -786,7 +767,7 @@ class MainWindow(QMainWindow):
         returns it, or None with a message."""
         from .adaptation_dialogs import AdaptationDialog
 
-        try:
+        with reported(self.show_message, "cannot adapt"):
             tid = self._adapt_trial_id(trial_id)
             if self.project is None or tid is None:
                 self.show_message("select or open a trial to adapt it")
@@ -804,11 +785,6 @@ class MainWindow(QMainWindow):
             self._adaptation_dialog = dlg
             dlg.open()
             return dlg
-        except GaitlabError as e:
-            self.show_message(str(e))
-        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
-            log.exception("could not open the adaptation dialog")
-            self.show_message(f"cannot adapt: {type(e).__name__}: {e}")
         return None
 
     def _on_adaptation_requested(self, request) -> None:
@@ -856,7 +832,7 @@ class MainWindow(QMainWindow):
         one); returns it, or None with a message."""
         from .study_dialog import StudyDialog
 
-        try:
+        with reported(self.show_message, "cannot run a study"):
             tid = self._adapt_trial_id(trial_id)
             if self.project is None or tid is None:
                 self.show_message("select or open a trial to study it")
@@ -870,11 +846,6 @@ class MainWindow(QMainWindow):
             self._study_dialog = dlg
             dlg.show()
             return dlg
-        except GaitlabError as e:
-            self.show_message(str(e))
-        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
-            log.exception("could not open the study dialog")
-            self.show_message(f"cannot run a study: {type(e).__name__}: {e}")
         return None
 
     def _shutdown_adaptation(self) -> None:
@@ -891,13 +862,8 @@ class MainWindow(QMainWindow):
         returns it (or None, with a message, when there is nothing to resynthesise)."""
         from .resynthesis_dialog import open_resynthesis_dialog
 
-        try:
+        with reported(self.show_message, "cannot resynthesise"):
             return open_resynthesis_dialog(self, trial_id)
-        except GaitlabError as e:
-            self.show_message(str(e))
-        except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
-            log.exception("could not open the resynthesis dialog")
-            self.show_message(f"cannot resynthesise: {type(e).__name__}: {e}")
         return None
 
     def run_kinematics(self):
