@@ -22,12 +22,18 @@ def sample_copy(tmp_path) -> Path:
     """A copy of the sample project (tests never write into ``sample_data/``)."""
     import shutil
 
+    from gaitlab.database.atomic import READ_ONLY_MODE
+
     sample = REPO / "sample_data"
     if not (sample / "gaitlab.db").is_file():
         pytest.fail(f"the sample project is missing: expected it at {sample} "
                     "(`gaitlab sample` makes it)")
     root = tmp_path / "sample"
     shutil.copytree(sample, root, ignore=shutil.ignore_patterns("*-wal", "*-shm"))
+    # originals read-only, as gaitlab wrote them: a git checkout does not keep file modes
+    for f in (root / "originals").rglob("*"):
+        if f.is_file():
+            f.chmod(READ_ONLY_MODE)
     return root
 
 
