@@ -356,3 +356,37 @@ def test_external_loads_faults(tmp_path, gait):
     off = _write(tmp_path, "off.xml", xml.replace("<isDisabled> false", "<isDisabled> true", 1))
     (only,) = read_grf_file(mot, off)
     assert (only.name, only.foot) == ("left", "left")
+
+
+def test_compiled_trc_parser_reads_what_the_row_reader_reads(shared_data):
+    """The compiled block parser (the usual path) and the row-by-row reader (its
+    fallback, with the error messages) give the same array on the real file and on the
+    layouts writers produce: blank cells, trailing tabs, CR line ends, blank lines."""
+    from gaitlab.io._decimals import parse_tabbed_with_blanks
+    from gaitlab.io.trc_reader import _read_rows
+
+    text = (shared_data / "opensim-gait2354" / "subject01_walk1.trc").read_text()
+    lines = text.split("\n", 5)
+    n_cols = 2 + 3 * int(lines[2].split("\t")[3])
+    body = lines[5]
+    rows = body.split("\n")
+    blanked = [r if i % 7 else "\t".join(c if j % 5 else "" for j, c in
+                                           enumerate(r.split("\t")))
+               for i, r in enumerate(rows)]
+    blanked = [r if not r or "\t" not in r or r.split("\t")[0] else "1" + r for r in blanked]
+    variants = {
+        "as written": body,
+        "blank cells": "\n".join(blanked),
+        "trailing tabs": "\n".join(r + "\t\t" if r.strip() else r for r in rows),
+        "CR line ends": body.replace("\n", "\r\n"),
+        "blank lines": body.replace("\n", "\n\n", 3),
+    }
+    for name, block in variants.items():
+        fast = parse_tabbed_with_blanks(block, n_cols)
+        assert fast is not None, name
+        slow = _read_rows("t.trc", block.split("\n"), 5, n_cols, [f"c{i}" for i in range(n_cols)])
+        np.testing.assert_array_equal(fast, slow, err_msg=name)
+        assert np.isnan(fast).any() == (name == "blank cells"), name
+    # what it does not take goes to the row reader (and its error messages)
+    assert parse_tabbed_with_blanks(body.replace("\t", "\tx", 1), n_cols) is None
+    assert parse_tabbed_with_blanks(body + "\n1\t2", n_cols) is None

@@ -85,6 +85,28 @@ def _quiet(fn, *args, **kwargs):
         return fn(*args, **kwargs)
 
 
+def _nanmedian(a: np.ndarray, axis: int) -> np.ndarray:
+    """``np.nanmedian(a, axis=axis)``, the same values (NaN where nothing is finite).
+
+    Along an axis shorter than 600 numpy goes through masked arrays (~1 ms a call);
+    this sorts once (NaN last) and takes the middle of the finite values as numpy
+    does: the middle one, or the mean of the middle two.
+    """
+    a = np.asarray(a, dtype=float)
+    if a.ndim < 2 or a.shape[axis] >= 600:
+        return _quiet(np.nanmedian, a, axis=axis)
+    s = np.sort(np.moveaxis(a, axis, -1), axis=-1)
+    count = s.shape[-1] - np.count_nonzero(np.isnan(s), axis=-1)
+    lo = np.take_along_axis(s, np.maximum((count - 1) // 2, 0)[..., None], axis=-1)[..., 0]
+    hi = np.take_along_axis(s, (count // 2).clip(max=s.shape[-1] - 1)[..., None],
+                            axis=-1)[..., 0]
+    with np.errstate(invalid="ignore"):
+        # + 0.0: numpy's median is a mean (a sum from 0.0), which turns -0.0 into 0.0
+        out = np.where(count % 2 == 1, lo, (lo + hi) / 2) + 0.0
+    out = np.where(count == 0, np.nan, out)
+    return out[()] if out.ndim == 0 else out
+
+
 def _signed(axis: int, sign: float) -> str:
     return ("+" if sign >= 0 else "-") + AXIS_NAMES[axis]
 
@@ -135,7 +157,7 @@ def _group_mean(pos: np.ndarray, idx: list[int]) -> np.ndarray:
 
 def _median_offset(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Median over frames of ``a - b`` (frames where both are seen)."""
-    return _quiet(np.nanmedian, a - b, axis=0)
+    return _nanmedian(a - b, axis=0)
 
 
 # --------------------------------------------------------------------------- plates
@@ -194,12 +216,13 @@ class _Motion:
     """Marker-derived quantities shared by the cues (computed once)."""
 
     def __init__(self, positions: np.ndarray, rate_hz: float):
-        pos = np.array(positions, dtype=float)
+        positions = np.asarray(positions)
+        stride = max(1, int(np.ceil(positions.shape[0] / _MAX_FRAMES)))
+        # Strided first: the gap marking below is per sample, so it need not see the rest.
+        pos = np.array(positions[::stride], dtype=float)
         # An exact (0, 0, 0) sample is a gap some writers use instead of NaN.
         pos[np.all(pos == 0.0, axis=2)] = np.nan
         pos[~np.all(np.isfinite(pos), axis=2)] = np.nan
-        stride = max(1, int(np.ceil(pos.shape[0] / _MAX_FRAMES)))
-        pos = pos[::stride]
         self.dt = stride / rate_hz
         valid = np.mean(np.isfinite(pos[..., 0]), axis=0) if pos.shape[0] else np.zeros(0)
         keep = valid >= _MIN_VALID
@@ -231,7 +254,7 @@ class _Motion:
             calm = idx[amp[idx] <= np.median(amp[idx])] if idx.size >= 6 else idx
             self.calm = calm
             vel = np.diff(pos[:, calm, :], axis=0) / self.dt
-            self.body_vel = np.nan_to_num(_quiet(np.nanmedian, vel, axis=1), nan=0.0)
+            self.body_vel = np.nan_to_num(_nanmedian(vel, axis=1), nan=0.0)
             self.body = np.vstack([np.zeros((1, 3)), np.cumsum(self.body_vel * self.dt, axis=0)])
         else:
             self.body_vel = np.zeros((0, 3))
@@ -240,7 +263,7 @@ class _Motion:
         spread = _quiet(np.nanmax, used, axis=1) - _quiet(np.nanmin, used, axis=1)
         self.spread_p10 = np.nan_to_num(_quiet(np.nanpercentile, spread, 10, axis=0))
         self.travel = np.percentile(self.body, 98, axis=0) - np.percentile(self.body, 2, axis=0)
-        self.heights = _quiet(np.nanmedian, pos, axis=0)  # (m, 3) per-marker medians
+        self.heights = _nanmedian(pos, axis=0)  # (m, 3) per-marker medians
 
     def relative(self, idx: np.ndarray) -> np.ndarray:
         """Positions of markers ``idx`` relative to the body's displacement."""

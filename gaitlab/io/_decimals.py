@@ -43,6 +43,7 @@ def parse_decimal_table(body: str, n_cols: int, tabs: bool = False) -> np.ndarra
 def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
     """Fill ``out`` row by row; returns the rows filled, or -1 (not such a table)."""
     n = raw.size
+    limit = 2 ** 53
     row = 0
     i = 0
     while i < n or (i == n and n == 0):
@@ -59,9 +60,45 @@ def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
                 break
             if col >= n_cols:
                 return -1
-            v, j = _decimal(raw, j, end, pow10)
-            if j < 0:
-                return -1
+            c = raw[j]
+            if c == 110 or c == 78:  # nan
+                if j + 3 > end or (raw[j + 1] != 97 and raw[j + 1] != 65) or (
+                        raw[j + 2] != 110 and raw[j + 2] != 78):
+                    return -1
+                j += 3
+                v = np.nan
+            else:
+                negative = False
+                if c == 45 or c == 43:
+                    negative = c == 45
+                    j += 1
+                m = 0
+                digits = 0
+                significant = 0
+                decimals = 0
+                dot = False
+                while j < end:
+                    c = raw[j]
+                    if 48 <= c <= 57:
+                        d = c - 48
+                        if significant > 0 or d != 0:
+                            significant += 1
+                            if significant > 15:
+                                return -1
+                        m = m * 10 + d
+                        digits += 1
+                        if dot:
+                            decimals += 1
+                    elif c == 46 and not dot:
+                        dot = True
+                    else:
+                        break
+                    j += 1
+                if digits == 0 or decimals > 22 or m >= limit:
+                    return -1
+                v = m / pow10[decimals]
+                if negative:
+                    v = -v
             # after a cell: a separator or the line's end, then (tabs) one tab before
             # the next cell
             if j < end and raw[j] != 32 and raw[j] != 13 and raw[j] != 9:
@@ -91,10 +128,11 @@ def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
     return row
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _decimal(raw, j, end, pow10):  # pragma: no cover - compiled
-    """The number starting at ``raw[j]`` (a plain decimal or ``nan``) and the index
-    after it, or ``(nan, -1)`` when it is not one."""
+    """The number starting at ``raw[j]`` (a plain decimal or ``nan``, the cells
+    :func:`_scan` reads, by the same steps) and the index after it, or ``(nan, -1)``
+    when it is not one."""
     limit = 2 ** 53
     c = raw[j]
     if c == 110 or c == 78:  # nan

@@ -26,7 +26,7 @@ import numpy as np
 
 from gaitlab.capture.model import Capture, CaptureMetadata, Markers
 from gaitlab.errors import CaptureReadError
-from gaitlab.io._decimals import parse_decimal_table
+from gaitlab.io._decimals import parse_decimal_table, parse_tabbed_with_blanks
 from gaitlab.io.labels import clean_labels
 
 __all__ = ["read_trc", "read_text", "LENGTH_UNITS"]
@@ -234,7 +234,8 @@ def read_trc(path: str | Path) -> Capture:
     :class:`~gaitlab.errors.CaptureReadError` naming the line.
     """
     text, sha = read_text(path)
-    lines = text.split("\n")
+    # The five header lines, then the data rows as one block.
+    lines = text.split("\n", 5)
     header = _parse_header(path, lines)
     rate = _header_number(path, header, "DataRate", float)
     n_frames = _header_number(path, header, "NumFrames", int)
@@ -251,7 +252,15 @@ def read_trc(path: str | Path) -> Capture:
 
     raw_names = _marker_names(path, lines[3], n_markers)
     n_cols = 2 + 3 * n_markers
-    data = _read_rows(path, lines[5:], 5, n_cols, _column_names(raw_names))
+    body = lines[5] if len(lines) > 5 else ""
+    # The usual layout goes straight to the compiled parser; anything it does not take
+    # (ragged rows, other text, exponents) is read row by row, with its error messages.
+    if "\t" in body:
+        data = parse_tabbed_with_blanks(body, n_cols)
+    else:
+        data = parse_decimal_table(body, n_cols)
+    if data is None:
+        data = _read_rows(path, body.split("\n"), 5, n_cols, _column_names(raw_names))
     if data.shape[0] != n_frames:
         raise CaptureReadError(
             path, f"the header says NumFrames {n_frames} but {data.shape[0]} data rows were "
