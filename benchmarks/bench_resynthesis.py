@@ -3,9 +3,10 @@
 subject01_walk1 (72.6 kg), two gait cycles (2.44 s) resynthesised with gaitlab's default
 controller (whole-body inverse dynamics with the floor balancing the root, one contact
 solve per step, :mod:`gaitlab.synthesis.whole_body`) at its 2 ms MuJoCo step, and at
-1 ms.  Timed: the simulation job alone (:func:`gaitlab.synthesis.simulation.simulate`:
-controller, MuJoCo steps, contact forces, divergence checks), fastest of several runs,
-in wall-clock and CPU time; the preparation (analysis, reference, contact-consistent
+1 ms.  Timed: the simulation loop alone (:func:`gaitlab.synthesis.simulation.simulate`'s
+own clock, as the report's real-time factor: controller, MuJoCo steps, contact forces,
+divergence checks), fastest of several runs, in wall-clock and CPU time, and the whole
+job with the controller's set-up; the preparation (analysis, reference, contact-consistent
 feedforward) is timed once and printed beside it.  Also printed: ``mj_step`` alone on
 the same model and state (the physics' own bound on the real-time factor) and the
 controller's share of a step.
@@ -91,21 +92,29 @@ def main(argv: list[str] | None = None) -> int:
         ff, _ = contact_feedforward(ch, smp, morph)
         t_ff = time.perf_counter() - t0
 
-        def run_once(ch=ch, smp=smp, ff=ff):
+        loops = []
+
+        def run_once(ch=ch, smp=smp, ff=ff, loops=loops):
             ctl = WholeBodyController(ch, smp, ff, settings.controller, MASS_KG,
                                       morph.leg_length_m)
             try:
-                return run_job(simulate(ch, ctl, smp))
+                sim = run_job(simulate(ch, ctl, smp))
             except PhysicsError as exc:  # timed all the same, up to the fall
                 return exc
+            loops.append(sim.wall_s)  # the physics loop's own clock (as the report's)
+            return sim
 
-        timing = best_of(run_once, runs=args.runs)
+        job = best_of(run_once, runs=args.runs)
         sim = run_once()
         if isinstance(sim, Exception):
             print(f"step {h * 1000:g} ms: the default controller FELL ({sim}); the time "
                   "below covers the simulation up to the fall")
-            results[f"{h * 1000:g}ms"] = {"fell": str(sim), "wall_s": round(timing.wall_s, 4)}
+            results[f"{h * 1000:g}ms"] = {"fell": str(sim), "wall_s": round(job.wall_s, 4)}
             continue
+        # the loop alone (controller + MuJoCo + recording + checks), fastest run; its CPU
+        # time scaled by the job's CPU/wall ratio
+        timing = type(job)(min(loops), job.wall_median_s,
+                           min(loops) * job.cpu_s / max(job.wall_s, 1e-12), job.runs)
         # the physics alone: mj_step from the same state, no controller
         d = mujoco.MjData(ch.model)
         d.qpos[:], d.qvel[:] = smp.qpos[0], smp.qvel[0]
@@ -126,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
             "simulated_s": round(duration, 4), "steps": int(smp.n - 1),
             "wall_s": round(timing.wall_s, 4), "cpu_s": round(timing.cpu_s, 4),
             "realtime_factor": round(rtf, 2), "realtime_factor_cpu": round(rtf_cpu, 2),
+            "job_wall_s": round(job.wall_s, 4),
+            "realtime_factor_job": round(duration / job.wall_s, 2),
             "mj_step_us": round(step_t.wall_s / steps * 1e6, 1),
             "controller_share_of_step": round(1 - step_t.wall_s / steps * (smp.n - 1)
                                               / timing.wall_s, 3),
@@ -139,6 +150,8 @@ def main(argv: list[str] | None = None) -> int:
               f"wall ({timing.cpu_s:.3f} s CPU), fastest of {timing.runs}: "
               f"{rtf:.1f}x real time ({rtf_cpu:.1f}x per CPU second); target >= 20x: "
               f"{'met' if rtf >= 20 else 'NOT met'}")
+        print(f"    the whole job, with the controller's set-up (reference tables, kernel "
+              f"inputs): {job.wall_s:.3f} s = {duration / job.wall_s:.1f}x")
         print(f"    the controller (a compiled contact solve per step + its Python glue) takes "
               f"{100 * results[f'{h * 1000:g}ms']['controller_share_of_step']:.0f} % of "
               "the loop")

@@ -62,6 +62,36 @@ def test_the_treadmill_is_made_over_ground_with_the_measured_belt(setup):
     assert ref.report["pelvis_correction_cm_max"] < 3.0
 
 
+def test_steps_off_the_plates_take_the_estimate(setup):
+    """A step the plates did not see (here: one of walk1's right stance phases with its
+    plate force removed) takes gaitlab's estimate; the measured steps stay as they are."""
+    from gaitlab.synthesis.resynthesis import _fill_off_plate_steps
+
+    res, grf, source, *_ = setup
+    dyn = res.dynamics
+    assert source == "plates"
+    assert all(g.source == "plates" for g in grf.values())  # walk1: every step on a plate
+    on = np.asarray(dyn.support.contact["right"], bool)
+    edges = np.diff(np.concatenate([[0], on.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    assert starts.size >= 2
+    a, b = int(starts[1]), int(stops[1])
+    f = np.nan_to_num(np.asarray(dyn.lab.grf["right"].force, float))
+    cop = np.asarray(dyn.lab.grf["right"].cop, float).copy()
+    fm = np.nan_to_num(np.asarray(dyn.lab.grf["right"].free_moment, float))
+    measured = f.copy()
+    f[a:b] = 0.0  # that step off the plates
+    assert _fill_off_plate_steps(dyn, "right", f, cop, fm)
+    est = np.nan_to_num(np.asarray(dyn.estimate.feet["right"].force, float))
+    np.testing.assert_array_equal(f[a:b], est[a:b])
+    assert f[a:b, 2].max() > 0.8 * 72.6 * 9.81  # the estimate carries the body
+    keep = np.ones(f.shape[0], bool)
+    keep[a:b] = False
+    np.testing.assert_array_equal(f[keep], measured[keep])
+    # the measured steps alone: nothing to fill
+    assert not _fill_off_plate_steps(dyn, "right", measured.copy(), cop.copy(), fm.copy())
+
+
 def test_feedforward_is_mujoco_inverse_dynamics_and_the_residual_is_the_datas(setup):
     res, grf, source, floor, ref, ch, morph = setup
     smp = sample_reference(ch, ref, 0.0, 0.3)
@@ -198,12 +228,35 @@ def test_the_compiled_contact_solve_is_the_numpy_one(setup):
         st = replace(default_controller(), compiled=compiled)
         ctl = WholeBodyController(ch, smp, ff, st, 72.6, morph.leg_length_m)
         assert ctl._compiled == compiled
+        # compiled: the simulation's per-step path is the one-call kernel
+        assert (ctl.bind(mujoco.MjData(ch.model)) is not None) == compiled
         sim = run_job(simulate(ch, ctl, smp))
         runs.append((sim.torque, ctl.planned))
     np.testing.assert_allclose(runs[0][0], runs[1][0], atol=1e-6)
     np.testing.assert_allclose(runs[0][1], runs[1][1], atol=1e-6)
     total = runs[0][1][:-1, :, 2].sum(axis=1)  # the feet carried the body
     assert 0.8 < total.mean() / (72.6 * 9.81) < 1.2
+
+
+def test_the_kernels_rotation_error_is_mujocos():
+    from gaitlab.synthesis._wbc_kernel import rotation_error
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):  # include rotations past 180 deg and near the identity
+        qa, qb = rng.normal(size=4), rng.normal(size=4)
+        qa, qb = qa / np.linalg.norm(qa), qb / np.linalg.norm(qb)
+        ra, rb = np.zeros(9), np.zeros(9)
+        mujoco.mju_quat2Mat(ra, qa)
+        mujoco.mju_quat2Mat(rb, qb)
+        ra, rb = ra.reshape(3, 3), rb.reshape(3, 3)
+        q, want, got = np.zeros(4), np.zeros(3), np.zeros(3)
+        mujoco.mju_mat2Quat(q, (ra @ rb.T).ravel())
+        mujoco.mju_quat2Vel(want, q, 1.0)
+        rotation_error(ra, rb, got)
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    got = np.ones(3)
+    rotation_error(np.eye(3), np.eye(3), got)
+    assert np.array_equal(got, np.zeros(3))
 
 
 def test_split_steps_equal_mj_step(setup):

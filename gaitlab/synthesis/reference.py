@@ -108,7 +108,8 @@ class GroundReactionSeries:
     """One foot's ground reaction at the motion's frames, canonical axes.
 
     force ``(n, 3)`` N on the body; cop ``(n, 3)`` m (NaN where unloaded); free_moment
-    ``(n, 3)`` N·m about the cop; source: ``"plates"`` or ``"estimated"``.
+    ``(n, 3)`` N·m about the cop; source: ``"plates"``, ``"estimated"`` or
+    ``"plates+estimated"`` (steps off the plates filled with the estimate).
     """
 
     side: str

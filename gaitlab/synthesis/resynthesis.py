@@ -201,10 +201,49 @@ def source_ground_reaction(result) -> tuple[dict[str, GroundReactionSeries], str
         g = feet[s]
         f = np.nan_to_num(np.asarray(g.force, float))
         cop = np.asarray(g.cop, float).copy()
+        fm = np.nan_to_num(np.asarray(g.free_moment, float))
+        side_source = source
+        if source == "plates" and _fill_off_plate_steps(dyn, s, f, cop, fm):
+            side_source = "plates+estimated"
         cop[f[:, 2] <= 1.0] = np.nan
-        out[s] = GroundReactionSeries(s, f, cop, np.nan_to_num(np.asarray(g.free_moment)),
-                                      source)
+        out[s] = GroundReactionSeries(s, f, cop, fm, side_source)
     return out, source, floor
+
+
+#: A foot's contact phase whose plate force never exceeds this (N) was off the plates.
+OFF_PLATE_N = 20.0
+
+
+def _fill_off_plate_steps(dyn, side: str, force: np.ndarray, cop: np.ndarray,
+                          free_moment: np.ndarray) -> bool:
+    """Fill, in place, the steps the plates did not see with gaitlab's estimate.
+
+    A capture has plates under a few steps only: for the others the plates read zero
+    while the foot stands on the floor, and a resynthesis that took that zero as the
+    reference would plan a standing foot as a swinging one (the sample project's
+    trials).  Each contact phase of ``side`` (kinematic support detection) whose plate
+    force stays below :data:`OFF_PLATE_N` takes the estimate from kinematics; the
+    steps on a plate keep their measurement.  Returns whether any step was filled."""
+    support = getattr(dyn, "support", None)
+    est = getattr(dyn, "estimate", None)
+    if support is None or est is None or side not in support.contact:
+        return False
+    on = np.asarray(support.contact[side], bool)
+    if on.shape[0] != force.shape[0]:
+        return False
+    e = est.feet[side]
+    ef = np.nan_to_num(np.asarray(e.force, float))
+    ecop = np.asarray(e.cop, float)
+    efm = np.nan_to_num(np.asarray(e.free_moment, float))
+    edges = np.diff(np.concatenate([[0], on.astype(int), [0]]))
+    filled = False
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        if force[a:b, 2].max(initial=0.0) < OFF_PLATE_N:
+            force[a:b] = ef[a:b]
+            cop[a:b] = ecop[a:b]
+            free_moment[a:b] = efm[a:b]
+            filled = True
+    return filled
 
 
 def gait_cycle_s(ref: ReferenceMotion) -> float:
@@ -654,6 +693,11 @@ def resynthesize_motion(result, capture: Capture, settings: ResynthesisSettings 
     cap = _virtual_capture(capture, result, tgt, sim, q, rate_out, s, settings, ref)
     analysis_summary: dict = {}
     notes = list(ref.notes)
+    filled = [s_ for s_ in SIDES if grf[s_].source == "plates+estimated"]
+    if filled:
+        notes.append("steps off the force plates (" + ", ".join(filled) + " foot) took "
+                     "gaitlab's GRF estimate from kinematics as their reference (and in "
+                     "the GRF comparison)")
     if settings.controller.uses_assist:
         notes.append("a root assist acted on the pelvis (see assist_* numbers)")
     if len(attempts) > 1:

@@ -153,13 +153,39 @@ def simulate(ch: MjCharacter, controller: TrackingController, samples: Reference
     step1, step2 = mujoco.mj_step1, mujoco.mj_step2
     post = mujoco.mj_rnePostConstraint
     contact = {"right": False, "left": False}
+    # MuJoCo's arrays bound once as views (their memory does not move): an attribute
+    # access makes a new array object each time, a cost per step that adds up
+    d_qpos, d_qvel, d_force, d_ctrl = d.qpos, d.qvel, d.actuator_force, d.ctrl
+    d_applied_root = d.qfrc_applied[rd]
+    ext_r, ext_l = d.cfrc_ext[int(feet[0])], d.cfrc_ext[int(feet[1])]
+    d_com = d.subtree_com[tree]
+    c_assist = controller.assist
+    assist_on = bool(getattr(controller, "_assist_on", True))  # else it stays zero
+    # the actuators' velocity gains are set when the controller is made, not per step
+    damping[:] = m.actuator_biasprm[:, 2]
+    fast = controller.bind(d) if interval == 1 and hasattr(controller, "bind") else None
     wall = 0.0
     yield Progress(0.0, "simulating")
     i = 0
     while i < n:
         stop = min(n, i + chunk)
         clock = time_module.perf_counter()
-        for k in range(i, stop):  # the physics loop: one MuJoCo step per iteration
+        if fast is not None:
+            for k in range(i, stop):  # the physics loop, the compiled controller
+                step1(m, d)
+                fast(k)
+                if assist_on:
+                    d_applied_root[:] = c_assist
+                step2(m, d)
+                post(m, d)
+                qpos[k] = d_qpos
+                qvel[k] = d_qvel
+                torque[k] = d_force
+                ext[k, 0] = ext_r
+                ext[k, 1] = ext_l
+                com[k] = d_com
+                assist[k] = c_assist
+        for k in range(i, stop) if fast is None else ():  # the physics loop, in Python
             # step1: kinematics, inertia, bias forces and contacts of the current state
             step1(m, d)
             if k % interval == 0:
@@ -167,9 +193,8 @@ def simulate(ch: MjCharacter, controller: TrackingController, samples: Reference
                     contact["right"] = ext[k - 1, 0, 5] > 20.0
                     contact["left"] = ext[k - 1, 1, 5] > 20.0
                 controller.update(k, d, contact)
-            d.ctrl[:] = controller.ctrl(k)
+            d_ctrl[:] = controller.ctrl(k)
             d.qfrc_applied[rd] = controller.assist
-            damping[k] = m.actuator_biasprm[:, 2]
             step2(m, d)
             # contact wrenches of the step (its starting state's contacts): one call
             post(m, d)

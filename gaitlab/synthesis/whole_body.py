@@ -341,12 +341,13 @@ class WholeBodyController:
                               st.swing_contact_ridge, st.separation_speed_m_s,
                               st.sphere_force_cap_bw * self.mass * 9.81,
                               st.contact_friction], float)
-        dr = mujoco.MjData(m)
         self._ref_z = np.zeros((smp.n, self.solver.sids.size))
-        for k in range(smp.n):  # the reference's sphere heights, once
-            dr.qpos[:] = smp.qpos[k]
-            mujoco.mj_kinematics(m, dr)
-            self._ref_z[k] = dr.geom_xpos[self.solver.sids, 2] - self.solver.radius
+        if st.landing_weight > 0:  # the landing rows' targets (unused otherwise)
+            dr = mujoco.MjData(m)
+            for k in range(smp.n):  # the reference's sphere heights, once
+                dr.qpos[:] = smp.qpos[k]
+                mujoco.mj_kinematics(m, dr)
+                self._ref_z[k] = dr.geom_xpos[self.solver.sids, 2] - self.solver.radius
         self._ref_vz = np.gradient(self._ref_z, self.h, axis=0)
         # toe-off: the reference foot carries little and less and less (not heel strike)
         fz = self._ref_f[:, :, 2]
@@ -381,6 +382,71 @@ class WholeBodyController:
                     self.kp[0], self.kd[0], self.kp[3], self.kd[3],
                     d0.xmat[self.solver.pelvis].reshape(3, 3), self._rw[0], np.zeros(3),
                     self._as_arr, self._assist_on)
+
+    def bind(self, d):
+        """A per-step function ``step(i)`` for the simulation's ``d`` when the whole
+        update fits the compiled kernel (:func:`._wbc_kernel.control_step`), else None.
+
+        ``step(i)`` (after ``mj_step1``) does what :meth:`update` then :meth:`ctrl` do
+        and writes the torques into ``d.ctrl``: MuJoCo's arrays are bound once as views
+        (their memory does not move), the reference tables are indexed inside the
+        kernel (its inputs packed into a few arrays, :func:`._wbc_kernel.pack_control`),
+        the feet's Jacobians made in it from ``cdof``; Python makes four calls per step
+        (``mj_fullM``, two ``mj_jacDot``, the kernel) instead of some forty.
+        """
+        import mujoco
+
+        if not self._compiled_update:
+            return None
+        from gaitlab.synthesis._wbc_kernel import control_step, pack_control
+
+        ch, m, sol = self.ch, self.ch.model, self.solver
+        rd = ch.root_dof
+        feet = [int(b) for b in sol.feet]
+        chains = []
+        for b in feet:  # each foot's dofs and their ancestors', as mj_jac walks them
+            while m.body_dofnum[b] == 0 and b > 0:
+                b = int(m.body_parentid[b])
+            chain, da = [], int(m.body_dofadr[b] + m.body_dofnum[b] - 1)
+            while da >= 0:
+                chain.append(da)
+                da = int(m.dof_parentid[da])
+            chains.append(np.array(chain, np.int64))
+        nh = self._di.stop - self._di.start
+        adr = [self._qi.start, self._di.start, ch.root_qpos.start, rd.start, nh,
+               int(m.body_rootid[feet[0]])]
+        reft, refb, ints, fl = pack_control(
+            self.samples.qacc, self._qj, self._vj, self._rp, self._rv, self._rrot,
+            self._rw, self._ref_f, self._standing, self._unloading_used, adr,
+            sol.sids, sol.foot_of, feet, chains, self._jacdot, self._assist_on,
+            self._kpj, self._kdj, self._wt, sol.radius,
+            [self.kp[0], self.kd[0], self.kp[3], self.kd[3]], self._as_arr, sol.floor,
+            sol.margin, self._prm)
+        jac = np.zeros((4, 2, 3, m.nv))
+        full, h, q, v, ctrl = self._full, d.qfrc_bias, d.qpos, d.qvel, d.ctrl
+        xpos, geom_xpos, xmat_pelvis = d.xpos, d.geom_xpos, d.xmat[sol.pelvis]
+        cdof, subtree_com = d.cdof, d.subtree_com
+        planned, updated, assist = self.planned, self.updated, self.assist
+        jacdot = self._jacdot
+        full_m, jacdot_f = mujoco.mj_fullM, mujoco.mj_jacDot
+        jpd0, jrd0, jpd1, jrd1 = jac[2, 0], jac[3, 0], jac[2, 1], jac[3, 1]
+        f0, f1 = feet
+        o0, o1 = xpos[f0], xpos[f1]
+
+        def step(i: int) -> None:
+            full_m(m, d, full)
+            if jacdot:
+                jacdot_f(m, d, jpd0, jrd0, o0, f0)
+                jacdot_f(m, d, jpd1, jrd1, o1, f1)
+            control_step(i, ctrl, planned, assist, full, h, q, v, xmat_pelvis, geom_xpos,
+                         xpos, cdof, subtree_com, jac, reft, refb, ints, fl)
+            updated[i] = True
+
+        # load (or compile) the kernel now, not inside the timed physics loop
+        control_step(0, ctrl.copy(), planned.copy(), assist.copy(), full, h, q, v,
+                     xmat_pelvis, geom_xpos, xpos, cdof, subtree_com, jac, reft, refb, ints,
+                     fl)
+        return step
 
     def update(self, i: int, d, in_contact=None) -> None:
         """The torques for step ``i`` from the state in ``d`` (after ``mj_step1``)."""
