@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import destroy_window
 from gaitlab_ui.main_window import MainWindow
 from gaitlab_ui.project_browser import TRIAL_ID_ROLE
 from gaitlab_ui.settings import AppSettings
@@ -37,15 +38,6 @@ def project_dir(tmp_path_factory, shared_data) -> Path:
     return root
 
 
-def _destroy(qtbot, w: MainWindow) -> None:
-    """Close and delete a window now, while the X server is there: the window's slots
-    hold references to it, so it would otherwise live until interpreter exit, after
-    pytest-xvfb has stopped the server (and Qt's exit then fails on the lost display)."""
-    w.close()  # closes its project and releases the 3D view's resources
-    w.deleteLater()
-    qtbot.wait(10)
-
-
 @pytest.fixture
 def window(qtbot, tmp_path):
     w = MainWindow(AppSettings(tmp_path / "settings.ini"), restore=False)
@@ -55,7 +47,7 @@ def window(qtbot, tmp_path):
         w.show()
         w.activateWindow()
     yield w
-    _destroy(qtbot, w)
+    destroy_window(qtbot, w)
 
 
 def _open(window: MainWindow, project_dir: Path, qtbot, name: str = "gait-raw"):
@@ -363,7 +355,7 @@ def test_window_remembers_the_last_project(qtbot, tmp_path, project_dir):
     assert "sample project" in w1.statusBar().currentMessage()
     w1.open_project(project_dir)
     w1.set_camera_preset("top")
-    _destroy(qtbot, w1)  # closing saves the settings
+    destroy_window(qtbot, w1)  # closing saves the settings
     w2 = MainWindow(AppSettings(settings_file), restore=True)
     qtbot.addWidget(w2)
     try:
@@ -372,7 +364,7 @@ def test_window_remembers_the_last_project(qtbot, tmp_path, project_dir):
         assert w2.scene.camera_preset == "top"
         assert str(project_dir.absolute()) in w2.settings.recent_projects
     finally:
-        _destroy(qtbot, w2)
+        destroy_window(qtbot, w2)
 
 
 def test_background_kinematics_draws_the_skeleton_that_follows_the_cursor(
