@@ -225,3 +225,18 @@ def test_too_many_cycles_is_reported_in_the_dialog(window, project_dir, qtbot):
     assert "\n" not in dlg.error and "Traceback" not in dlg.error
     assert dlg.run_button.isEnabled() and dlg.rows() == []
     assert [t.id for t in window.project.trials()] == ids
+
+
+def test_the_browser_menu_resynthesizes_the_trial_it_was_opened_on(window, project_dir):
+    window.open_project(project_dir)
+    tid = window.project.trial(OTHER).id
+    menu = window.browser.build_menu([tid])
+    (action,) = [a for a in menu.actions() if a.text() == "Resynthesize…"]
+    assert action.isEnabled()
+    action.trigger()
+    dlg = window._resynthesis_dialog  # noqa: SLF001
+    assert isinstance(dlg, ResynthesisDialog) and dlg.source.name == OTHER
+    assert not dlg.is_running
+    dlg.close()
+    two = window.browser.build_menu([tid, window.project.trial(SOURCE).id])
+    assert not [a for a in two.actions() if a.text() == "Resynthesize…"][0].isEnabled()

@@ -732,7 +732,8 @@ class MainWindow(QMainWindow):
         return self.trial.id if self.trial is not None else None
 
     def _add_adapt_to_browser_menu(self) -> None:
-        """The browser's context menu gets an Adapt submenu for one trial."""
+        """The browser's context menu gets an Adapt submenu and Resynthesize… for one
+        trial."""
         import weakref
 
         # weak: the browser must not keep the window alive (tests delete windows early)
@@ -752,6 +753,9 @@ class MainWindow(QMainWindow):
                     lambda _=False, k=kind: self.adaptation_dialog(k, ids[0]))
             sub.addSeparator()
             sub.addAction("Study…").triggered.connect(lambda: self.study_dialog(ids[0]))
+            resyn = menu.addAction("Resynthesize…")
+            resyn.setEnabled(len(ids) == 1)
+            resyn.triggered.connect(lambda: self.resynthesize_dialog(ids[0]))
             return menu
 
         self.browser.build_menu = build_menu
