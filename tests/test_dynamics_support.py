@@ -220,3 +220,22 @@ def test_subject01_treadmill_contacts_against_its_plates(shared_data):
     fr = sp.phase_fractions()
     assert fr["none"] == 0.0
     assert 0.2 < fr["double"] < 0.4
+
+
+def test_compiled_contact_rule_equals_its_python_source(shared_data, monkeypatch):
+    """The contact rule is compiled (numba): the same function run as plain Python gives
+    the same contacts, phases and event times on real treadmill walking."""
+    import gaitlab.dynamics.support as support
+
+    m, feet, _grf = _walk1(shared_data)
+    compiled = detect_support_from_feet(feet, m.time, m.rate_hz)
+    monkeypatch.setattr(support, "_contact_kernel", support._contact_kernel.py_func)
+    python = detect_support_from_feet(feet, m.time, m.rate_hz)
+    for side in ("right", "left"):
+        np.testing.assert_array_equal(compiled.contact[side], python.contact[side])
+        np.testing.assert_array_equal(compiled.onset_s[side], python.onset_s[side])
+        np.testing.assert_array_equal(compiled.offset_s[side], python.offset_s[side])
+        for mark, c in compiled.landmark_contact[side].items():
+            np.testing.assert_array_equal(c, python.landmark_contact[side][mark])
+    np.testing.assert_array_equal(compiled.phase, python.phase)
+    assert compiled.contact["right"].any() and compiled.contact["left"].any()

@@ -92,6 +92,8 @@ def fill_nan(x: np.ndarray, max_gap: int | None = None) -> np.ndarray:
     stays NaN.
     """
     x = np.array(x, dtype=float, copy=True)
+    if np.isfinite(x).all():  # nothing to fill (the usual case): the copy as it is
+        return x
     flat = x.reshape(x.shape[0], -1)
     idx = np.arange(flat.shape[0])
     for j in range(flat.shape[1]):  # columns, not frames

@@ -13,12 +13,12 @@ projected on the floor plane:
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from gaitlab.dynamics.body_motion import BodyMotion, FootContactPoints, cross, nan_to_zero
+from gaitlab.dynamics.body_motion import BodyMotion
 from gaitlab.dynamics.support import SIDES, SupportPhases
 
 __all__ = ["FootSupport", "foot_supports", "REAR_LANDMARKS"]
@@ -76,21 +76,6 @@ class FootSupport:
         return self.centre[:, None, :] + du + dv
 
 
-def _long_axis(foot: FootContactPoints, n: int) -> np.ndarray:
-    rear = [np.asarray(p) for k, p in foot.points.items() if k.lower() in REAR_LANDMARKS]
-    front = [np.asarray(p) for k, p in foot.points.items() if k.lower() not in REAR_LANDMARKS]
-    axis = np.tile([1.0, 0.0, 0.0], (n, 1))
-    if rear and front:
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # frames with no landmark
-            d = np.nanmean(np.stack(front), axis=0) - np.nanmean(np.stack(rear), axis=0)
-        d[:, 2] = 0.0
-        norm = np.linalg.norm(d, axis=1)
-        ok = np.isfinite(norm) & (norm > 1e-6)
-        axis[ok] = d[ok] / norm[ok, None]
-    return axis
-
-
 def foot_supports(body: BodyMotion, support: SupportPhases) -> dict[str, FootSupport]:
     """The support point and rectangle of each foot, per frame."""
     n = body.n_frames
@@ -103,37 +88,114 @@ def foot_supports(body: BodyMotion, support: SupportPhases) -> dict[str, FootSup
         if not lc:  # phases built without landmark detail: every landmark stands in
             lc = {k: contact for k in foot.points}
         names = [k for k in lc if k in foot.points]
-        u = _long_axis(foot, n)
-        v = cross(np.array([0.0, 0.0, 1.0]), u)
-        if names:
-            pts = np.stack([np.asarray(foot.points[k], float) for k in names], axis=1)  # (n,k,3)
-            on = np.stack([lc[k] for k in names], axis=1) & np.isfinite(pts).all(axis=2)
+        rear = [k for k in foot.points if k.lower() in REAR_LANDMARKS]
+        front = [k for k in foot.points if k.lower() not in REAR_LANDMARKS]
+        if rear and front:
+            # the rear landmarks first, then the front ones (the long axis' two means)
+            axis_pts = np.stack([np.asarray(foot.points[k], float) for k in rear + front])
         else:
-            pts = np.zeros((n, 0, 3))
-            on = np.zeros((n, 0), dtype=bool)
-        pts = pts.copy()
-        pts[..., 2] = z0
-        w = on.astype(float)
-        cnt = w.sum(axis=1)
-        has = contact & (cnt > 0)
-        pts0 = nan_to_zero(pts)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            point = np.einsum("nk,nki->ni", w, pts0) / cnt[:, None]
-        point[~has] = np.nan
-        # Rectangle bounds in the foot's (u, v) axes over the grounded landmarks.
-        pu = np.einsum("nki,ni->nk", pts0, u)
-        pv = np.einsum("nki,ni->nk", pts0, v)
-        big = 1e9
-        umin = np.min(np.where(on, pu, big), axis=1)
-        umax = np.max(np.where(on, pu, -big), axis=1)
-        vmin = np.min(np.where(on, pv, big), axis=1)
-        vmax = np.max(np.where(on, pv, -big), axis=1)
-        uc, vc = 0.5 * (umin + umax), 0.5 * (vmin + vmax)
-        half = np.stack([0.5 * (umax - umin) + MARGIN_M,
-                         np.maximum(MIN_HALF_WIDTH_M, 0.5 * (vmax - vmin) + MARGIN_M)], axis=1)
-        centre = uc[:, None] * u + vc[:, None] * v
-        centre[:, 2] = z0
-        centre[~has] = np.nan
-        half[~has] = np.nan
+            axis_pts = np.zeros((0, n, 3))
+        if names:
+            pts = np.stack([np.asarray(foot.points[k], float) for k in names])  # (k, n, 3)
+            on = np.stack([np.asarray(lc[k], dtype=bool) for k in names])
+        else:
+            pts = np.zeros((0, n, 3))
+            on = np.zeros((0, n), dtype=bool)
+        point, centre, u, v, half, has = _support_kernel(
+            axis_pts, len(rear) if front else 0, pts, on,
+            np.asarray(contact, dtype=bool), float(z0), MIN_HALF_WIDTH_M, MARGIN_M)
         out[side] = FootSupport(side, foot.segment, has, point, centre, u, v, half, z0)
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def _support_kernel(axis_pts, n_rear, pts, lc, contact, z0, min_half_width,
+                    margin):  # pragma: no cover - compiled
+    """Per frame: the long axis ``u`` (the mean of the front landmarks minus the mean of
+    the rear ones, ``axis_pts[:n_rear]``, in the floor plane; x where unknown), ``v =
+    z x u``, and over the grounded finite landmarks on the floor: the support point
+    (their centroid), the support rectangle's centre and half sizes in (u, v).
+
+    The same operations in the same order as the vectorised numpy form (``np.nanmean``,
+    ``np.linalg.norm``, :func:`cross`, sums from zero over the landmarks in order), so
+    the values are the same.
+    """
+    n = contact.shape[0]
+    m = axis_pts.shape[0]
+    k = pts.shape[0]
+    point = np.full((n, 3), np.nan)
+    centre = np.full((n, 3), np.nan)
+    u = np.zeros((n, 3))
+    v = np.zeros((n, 3))
+    half = np.full((n, 2), np.nan)
+    has = np.zeros(n, dtype=np.bool_)
+    d = np.zeros(3)
+    for t in range(n):
+        u[t, 0] = 1.0
+        if m > 0 and n_rear > 0 and n_rear < m:
+            for i in range(2):
+                tot_r = 0.0
+                cnt_r = 0
+                for j in range(n_rear):
+                    x = axis_pts[j, t, i]
+                    if not np.isnan(x):
+                        tot_r += x
+                        cnt_r += 1
+                tot_f = 0.0
+                cnt_f = 0
+                for j in range(n_rear, m):
+                    x = axis_pts[j, t, i]
+                    if not np.isnan(x):
+                        tot_f += x
+                        cnt_f += 1
+                # a mean of no landmark is NaN (np.nanmean's 0 / 0)
+                mean_f = tot_f / cnt_f if cnt_f > 0 else np.nan
+                mean_r = tot_r / cnt_r if cnt_r > 0 else np.nan
+                d[i] = mean_f - mean_r
+            norm = np.sqrt(d[0] * d[0] + d[1] * d[1] + 0.0)
+            if np.isfinite(norm) and norm > 1e-6:
+                u[t, 0] = d[0] / norm
+                u[t, 1] = d[1] / norm
+                u[t, 2] = 0.0 / norm
+        u0, u1, u2 = u[t, 0], u[t, 1], u[t, 2]
+        v0 = 0.0 * u2 - 1.0 * u1
+        v1 = 1.0 * u0 - 0.0 * u2
+        v2 = 0.0 * u1 - 0.0 * u0
+        v[t, 0] = v0
+        v[t, 1] = v1
+        v[t, 2] = v2
+        cnt = 0.0
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        umin = 1e9
+        umax = -1e9
+        vmin = 1e9
+        vmax = -1e9
+        for j in range(k):
+            x, y, z = pts[j, t, 0], pts[j, t, 1], pts[j, t, 2]
+            if not (lc[j, t] and np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+                continue
+            cnt += 1.0
+            sx += x
+            sy += y
+            sz += z0
+            pu = 0.0 + x * u0 + y * u1 + z0 * u2  # from zero, as einsum sums
+            pv = 0.0 + x * v0 + y * v1 + z0 * v2
+            umin = min(umin, pu)
+            umax = max(umax, pu)
+            vmin = min(vmin, pv)
+            vmax = max(vmax, pv)
+        if not (contact[t] and cnt > 0):
+            continue
+        has[t] = True
+        point[t, 0] = sx / cnt
+        point[t, 1] = sy / cnt
+        point[t, 2] = sz / cnt
+        uc, vc = 0.5 * (umin + umax), 0.5 * (vmin + vmax)
+        half[t, 0] = 0.5 * (umax - umin) + margin
+        half[t, 1] = max(min_half_width, 0.5 * (vmax - vmin) + margin)
+        centre[t, 0] = uc * u0 + vc * v0
+        centre[t, 1] = uc * u1 + vc * v1
+        centre[t, 2] = z0
+    return point, centre, u, v, half, has

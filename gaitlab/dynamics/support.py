@@ -24,16 +24,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from gaitlab.dynamics._signal import (
     derivative,
     fill_nan,
-    fill_short_gaps,
-    hysteresis,
     lowpass,
     nanmedian_columns,
     nanpercentile,
-    remove_short_runs,
     runs,
 )
 from gaitlab.dynamics.body_motion import BodyMotion, FootContactPoints
@@ -312,10 +310,9 @@ def detect_support_from_feet(
         args = ({k: height[s][k] for k in capable[s]},
                 {k: rel_speed[s][k] for k in capable[s]},
                 {k: np.abs(vel[s][k][:, 2]) for k in capable[s]})
-        contact[s], landmark_contact[s] = _foot_contact(
+        contact[s], landmark_contact[s], m_on, m_off = _foot_contact(
             *args, n, p, (v_on, v_off, vz_on), min_contact, min_gap)
-        onset[s], offset[s] = _transition_times(contact[s], *args, time, p,
-                                                (v_on, v_off, vz_on))
+        onset[s], offset[s] = _transition_times(contact[s], m_on, m_off, time)
     return SupportPhases(
         time=time,
         rate_hz=float(rate_hz),
@@ -331,30 +328,22 @@ def detect_support_from_feet(
     )
 
 
-def _transition_times(contact, height, speed, vertical_speed, time, p, thresholds):
+def _transition_times(contact, m_on, m_off, time):
     """The instant each contact run starts and ends, between its two frames.
 
     A contact starts where a landmark meets all of the strict bounds: its margin
-    ``max(h / h_on, v / v_on, vz / vz_on)`` (the lowest over the landmarks) falls through
-    1; it ends where every landmark leaves the lenient bounds: ``max(h / h_off,
-    v / v_off)`` rises through 1.  The margin is interpolated linearly between the last
-    frame before and the first frame after; where it does not cross 1 there (a run made
-    by filling a gap), the instant is the midpoint of the two frames.
+    ``max(h / h_on, v / v_on, vz / vz_on)`` (the lowest over the landmarks, ``m_on``)
+    falls through 1; it ends where every landmark leaves the lenient bounds: ``max(h /
+    h_off, v / v_off)`` (``m_off``) rises through 1.  The margin is interpolated linearly
+    between the last frame before and the first frame after; where it does not cross 1
+    there (a run made by filling a gap), the instant is the midpoint of the two frames.
     """
-    v_on, v_off, vz_on = thresholds
     starts, stops = runs(contact)
     n = len(contact)
     on = np.full(len(starts), np.nan)
     off = np.full(len(stops), np.nan)
-    if not height:
+    if m_on is None:
         return on, off
-    with np.errstate(invalid="ignore", divide="ignore"):
-        strict = np.stack([np.maximum.reduce([height[k] / p.height_on_m, speed[k] / v_on,
-                                              vertical_speed[k] / vz_on]) for k in height])
-        lenient = np.stack([np.maximum(height[k] / p.height_off_m, speed[k] / v_off)
-                            for k in height])
-    m_on = np.nanmin(np.where(np.isfinite(strict), strict, np.inf), axis=0)
-    m_off = np.nanmin(np.where(np.isfinite(lenient), lenient, np.inf), axis=0)
 
     def crossing(m: np.ndarray, i: int) -> float:
         """Where m crosses 1 between frames i - 1 and i (else their midpoint)."""
@@ -375,30 +364,114 @@ def _transition_times(contact, height, speed, vertical_speed, time, p, threshold
 
 
 def _foot_contact(height, speed, vertical_speed, n, p, thresholds, min_contact, min_gap):
-    """One foot's contact mask and its grounded landmarks (see the module docstring)."""
+    """One foot's contact mask, its grounded landmarks (see the module docstring) and
+    the margins of :func:`_transition_times` (``None`` without landmarks)."""
     v_on, v_off, vz_on = thresholds
     if not height:
-        return np.zeros(n, dtype=bool), {}
-    strict_any = np.zeros(n, dtype=bool)
-    lenient = {}
-    for k, h in height.items():
-        with np.errstate(invalid="ignore"):
-            strict_any |= (h < p.height_on_m) & (speed[k] < v_on) & (vertical_speed[k] < vz_on)
-            lenient[k] = (h < p.height_off_m) & (speed[k] < v_off)
-    lenient_any = np.any(np.stack(list(lenient.values())), axis=0)
-    c = hysteresis(strict_any, lenient_any)
-    c = fill_short_gaps(c, min_gap)
-    c = remove_short_runs(c, min_contact)
-    lc = {k: lenient[k] & c for k in height}
-    # A filled gap may leave a contact frame without any grounded landmark: the lowest
-    # landmark then stands for the contact.
-    none = c & ~np.any(np.stack(list(lc.values())), axis=0)
-    if none.any():
-        hs = np.stack(list(height.values()))
-        low = np.argmin(np.where(np.isfinite(hs), hs, np.inf), axis=0)
-        for i, k in enumerate(height):
-            lc[k] = lc[k] | (none & (low == i))
-    return c, lc
+        return np.zeros(n, dtype=bool), {}, None, None
+    names = list(height)
+    c, lc, m_on, m_off = _contact_kernel(
+        np.stack([np.asarray(height[k], dtype=float) for k in names]),
+        np.stack([np.asarray(speed[k], dtype=float) for k in names]),
+        np.stack([np.asarray(vertical_speed[k], dtype=float) for k in names]),
+        float(p.height_on_m), float(p.height_off_m), float(v_on), float(v_off),
+        float(vz_on), int(min_contact), int(min_gap))
+    return c, {k: lc[i] for i, k in enumerate(names)}, m_on, m_off
+
+
+@njit(cache=True, error_model="numpy")
+def _contact_kernel(h, v, vz, h_on, h_off, v_on, v_off, vz_on, min_contact,
+                    min_gap):  # pragma: no cover - compiled
+    """The contact rule on ``(k, n)`` landmark heights, speeds and vertical speeds.
+
+    Per frame: strict (low, slow, no vertical motion) and lenient (low, slow) landmark
+    tests; the foot's hysteresis (from a strict frame on while a lenient one holds),
+    gaps of at most ``min_gap`` frames between contacts filled, contacts shorter than
+    ``min_contact`` frames dropped; each landmark grounded where it is lenient during a
+    contact (the lowest finite one where none is).  Also the strict and lenient margins
+    (``max`` of the ratios to the bounds, NaN or infinite as +inf, lowest landmark).
+    Comparisons with NaN are False, as in numpy, so the masks are the vectorised rule's.
+    """
+    k, n = h.shape
+    strict = np.zeros(n, dtype=np.bool_)
+    loose = np.zeros(n, dtype=np.bool_)
+    lenient = np.zeros((k, n), dtype=np.bool_)
+    m_on = np.full(n, np.inf)
+    m_off = np.full(n, np.inf)
+    for j in range(k):
+        for i in range(n):
+            hj, vj, zj = h[j, i], v[j, i], vz[j, i]
+            if hj < h_on and vj < v_on and zj < vz_on:
+                strict[i] = True
+            if hj < h_off and vj < v_off:
+                lenient[j, i] = True
+                loose[i] = True
+            a, b, c = hj / h_on, vj / v_on, zj / vz_on
+            if np.isnan(a) or np.isnan(b) or np.isnan(c):
+                r = np.nan
+            else:
+                r = max(a, b, c)
+            if np.isfinite(r) and r < m_on[i]:
+                m_on[i] = r
+            a, b = hj / h_off, vj / v_off
+            r = np.nan if (np.isnan(a) or np.isnan(b)) else max(a, b)
+            if np.isfinite(r) and r < m_off[i]:
+                m_off[i] = r
+    # hysteresis: True from a strict frame on, for as long as (lenient or strict) holds
+    c = np.zeros(n, dtype=np.bool_)
+    state = False
+    for i in range(n):
+        if not (loose[i] or strict[i]):
+            state = False
+        elif strict[i]:
+            state = True
+        c[i] = state
+    # gaps of at most min_gap frames between two contacts are filled
+    i = 0
+    while i < n:
+        if c[i]:
+            i += 1
+            continue
+        e = i
+        while e < n and not c[e]:
+            e += 1
+        if i > 0 and e < n and e - i <= min_gap:
+            for t in range(i, e):
+                c[t] = True
+        i = e
+    # contacts shorter than min_contact frames are dropped
+    i = 0
+    while i < n:
+        if not c[i]:
+            i += 1
+            continue
+        e = i
+        while e < n and c[e]:
+            e += 1
+        if e - i < min_contact:
+            for t in range(i, e):
+                c[t] = False
+        i = e
+    lc = np.zeros((k, n), dtype=np.bool_)
+    for i in range(n):
+        if not c[i]:
+            continue
+        grounded = False
+        for j in range(k):
+            if lenient[j, i]:
+                lc[j, i] = True
+                grounded = True
+        if not grounded:
+            # a filled gap: the lowest landmark (the first of equal ones) stands for it
+            low = 0
+            best = np.inf
+            for j in range(k):
+                hj = h[j, i]
+                if np.isfinite(hj) and hj < best:
+                    best = hj
+                    low = j
+            lc[low, i] = True
+    return c, lc, m_on, m_off
 
 
 def phases_from_contacts(right: np.ndarray, left: np.ndarray) -> np.ndarray:

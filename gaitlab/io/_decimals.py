@@ -80,7 +80,7 @@ def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
                 while j < end:
                     c = raw[j]
                     if 48 <= c <= 57:
-                        d = c - 48
+                        d = np.int64(c) - 48  # not uint8 arithmetic uncompiled
                         if significant > 0 or d != 0:
                             significant += 1
                             if significant > 15:
