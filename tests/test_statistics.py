@@ -187,3 +187,49 @@ def test_errors_name_the_parameter(call, name):
     with pytest.raises(ParameterError) as info:
         call()
     assert info.value.name == name
+
+
+def _flat(d, prefix=""):
+    """Leaves of a nested dict as ``{path: value}``."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def test_batched_force_comparisons_equal_one_call_each(shared_data):
+    """compare_forces_many (the long-capture path) gives each stretch the statistics
+    compare_forces gives it alone, on real plate forces: stretches of one stance, a
+    gap-holding stretch, a stretch too short to compare."""
+    from gaitlab.evaluation.comparisons import compare_forces, compare_forces_many
+    from gaitlab.io.mot_reader import read_opensim_table
+
+    names, data, _ = read_opensim_table(
+        shared_data / "opensim-gait2354" / "subject01_walk1_grf.mot")
+    cols = [names.index(f"ground_force_v{c}") for c in "xyz"]
+    measured = data[::10, cols]  # 60 Hz
+    n = measured.shape[0]
+    t = np.arange(n) / 60.0
+    estimated = measured * 1.05 + 20.0 * np.sin(2 * np.pi * 3 * t)[:, None]
+    estimated[40:43] = np.nan
+    items = []
+    for i, (a, b) in enumerate(((5, 40), (38, 70), (70, 72), (90, 140))):
+        mask = np.zeros(n, bool)
+        mask[a:b] = True
+        items.append((estimated, measured, mask, "right", f"stretch {i}"))
+    batched = compare_forces_many(items, 60.0, 72.6)
+    assert len(batched) == len(items)
+    for item, got in zip(items, batched, strict=True):
+        want = compare_forces(item[0], item[1], item[2], 60.0, 72.6, side=item[3],
+                              what=item[4])
+        g, w = _flat(got.to_dict()), _flat(want.to_dict())
+        assert g.keys() == w.keys()
+        for k, v in w.items():
+            if isinstance(v, float):
+                assert g[k] == pytest.approx(v, rel=1e-12, abs=1e-12), k
+            else:
+                assert g[k] == v, k
+    assert batched[2].stats is None and batched[0].stats is not None

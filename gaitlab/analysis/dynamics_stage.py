@@ -49,7 +49,11 @@ from gaitlab.dynamics.lab_inverse_dynamics import plate_contacts, residual_check
 from gaitlab.dynamics.support import SIDES, contact_timing_error
 from gaitlab.dynamics.validity import ValidityCheck
 from gaitlab.errors import ParameterError
-from gaitlab.evaluation.comparisons import ForceComparison, compare_forces
+from gaitlab.evaluation.comparisons import (
+    ForceComparison,
+    compare_forces,
+    compare_forces_many,
+)
 from gaitlab.model.skeleton import Skeleton
 
 __all__ = ["PlateStretch", "DynamicsResult", "run_dynamics", "every_contact_measured"]
@@ -162,7 +166,7 @@ def _stretches(body: BodyMotion, support: SupportPhases, estimate: GrfEstimate,
     t = body.time
     by_name = {p.name: p for p in plates}
     rp = {r.name: r for r in lab.plates}
-    out, frames = [], {s: np.zeros(n, dtype=bool) for s in SIDES}
+    todo, frames = [], {s: np.zeros(n, dtype=bool) for s in SIDES}
     force = {s: estimate.force(s) for s in SIDES}
     rects = {name: _plate_rectangle(p) for name, p in by_name.items()}
     # Each stretch is compared on the frames of its time span only (a long capture has
@@ -187,10 +191,13 @@ def _stretches(body: BodyMotion, support: SupportPhases, estimate: GrfEstimate,
         sel &= ~both
         if sel.sum() < 3:
             continue
-        cmp_ = compare_forces(force[a.side][span], res.force[span], sel, body.rate_hz, mass,
-                              side=a.side, what=f"plate {a.plate}, loaded by the {a.side} foot")
-        out.append(PlateStretch(a.plate, a.side, a.start_s, a.stop_s, a.distance_m, cmp_))
+        todo.append((a, (force[a.side][span], res.force[span], sel, a.side,
+                         f"plate {a.plate}, loaded by the {a.side} foot")))
         frames[a.side][span] |= sel
+    # All stretches compared in one batch (one call each cost ~0.7 ms: 0.7 s on 10 min).
+    cmps = compare_forces_many([item for _, item in todo], body.rate_hz, mass)
+    out = [PlateStretch(a.plate, a.side, a.start_s, a.stop_s, a.distance_m, c)
+           for (a, _), c in zip(todo, cmps, strict=True)]
     return tuple(out), frames
 
 

@@ -23,6 +23,7 @@ __all__ = [
     "GRF_COMPONENTS",
     "ForceComparison",
     "compare_forces",
+    "compare_forces_many",
     "MomentComparison",
     "compare_moments",
 ]
@@ -177,6 +178,126 @@ def _compare_curves_once(x: np.ndarray, y: np.ndarray, rate_hz: float, p: float
         rms_p_per_component=per_p, rmse_per_component=per_2.copy() if per_2 is per_p
         else per_2, relative_rmse_per_component=rel, pearson_r_per_component=r,
         derivative_difference_per_component=deriv_per)
+
+
+def compare_forces_many(
+    items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, str, str]],
+    rate_hz: float,
+    body_mass_kg: float,
+    *,
+    p: float = 2,
+) -> list[ForceComparison]:
+    """:func:`compare_forces` of each ``(estimated, measured, frames, side, what)``, the
+    statistics of all of them computed together, over their selected frames end to end.
+
+    A long capture compares hundreds of plate stretches; one call each costs ~50 small
+    numpy reductions.  Here each statistic is one segmented reduction (``reduceat``) over
+    the concatenated stretches, each stretch its own segment.  Per-component sums are
+    taken frame after frame as before (the same numbers); the pooled sums (overall
+    RMS(p), E.A, Deriv.) add in another order than numpy's pairwise sum and may differ in
+    the last bit (relative ~1e-16).  Orders other than 2 fall back to one call each.
+    """
+    mass = float(body_mass_kg)
+    if not mass > 0:
+        raise ParameterError("body_mass_kg", body_mass_kg, "a positive mass")
+    pf = st._check_p(p)
+    rate = st._check_rate(rate_hz)
+    out: list[ForceComparison | None] = []
+    xs, ys, where = [], [], []
+    for estimated, measured, frames, side, what in items:
+        est = np.asarray(estimated, float)
+        meas = np.asarray(measured, float)
+        mask = np.asarray(frames, bool)
+        if est.shape != meas.shape or est.ndim != 2 or mask.shape != est.shape[:1]:
+            raise ParameterError("estimated/measured/frames",
+                                 (est.shape, meas.shape, mask.shape),
+                                 "(n, 3) forces and an (n,) frame mask")
+        ok = mask & np.isfinite(est).all(axis=1) & np.isfinite(meas).all(axis=1)
+        n_ok = int(ok.sum())
+        if n_ok < 3:
+            out.append(ForceComparison(side, n_ok, mass, None, what))
+        elif pf != 2.0 or est.shape[1] != len(GRF_COMPONENTS):
+            out.append(ForceComparison(side, n_ok, mass,
+                                       _compare_curves_once(est[ok], meas[ok], rate, pf), what))
+        else:
+            out.append(None)
+            xs.append(est[ok])
+            ys.append(meas[ok])
+            where.append((len(out) - 1, side, what))
+    if not xs:
+        return out  # type: ignore[return-value]
+    for (i, side, what), stats in zip(where, _compare_segments(xs, ys, rate), strict=True):
+        out[i] = ForceComparison(side, stats.n_frames, mass, stats, what)
+    return out  # type: ignore[return-value]
+
+
+def _compare_segments(xs: list[np.ndarray], ys: list[np.ndarray], rate: float
+                      ) -> list[CurveComparison]:
+    """:func:`_compare_curves_once` (p = 2) of each finite ``(m, 3)`` pair, m >= 3, as
+    segmented reductions over the pairs end to end."""
+    lengths = np.array([len(x) for x in xs])
+    starts = np.concatenate(([0], np.cumsum(lengths)[:-1]))
+    ends = starts + lengths
+    seg = np.repeat(np.arange(len(xs)), lengths)
+    x = np.concatenate(xs)
+    y = np.concatenate(ys)
+    m = lengths.astype(float)[:, None]
+    add, big, small = np.add.reduceat, np.maximum.reduceat, np.minimum.reduceat
+    # Every sample is valid (the caller kept finite frames only), so the masked
+    # statistics reduce to plain ones: the same operations as _compare_curves_once.
+    abs_d = np.abs(x - y)
+    # RMS(2) pooled over the components, scaled by the largest error first.
+    scale_o = big(abs_d.max(axis=1), starts)
+    safe_o = np.where(scale_o > 0, scale_o, 1.0)
+    mean_o = add(((abs_d / safe_o[seg, None]) ** 2.0).sum(axis=1), starts) / (3 * lengths)
+    overall = mean_o ** (1.0 / 2.0) * safe_o
+    # RMS(2) per component.
+    scale = big(abs_d, starts, axis=0)
+    safe = np.where(scale > 0, scale, 1.0)
+    per = (add((abs_d / safe[seg]) ** 2.0, starts, axis=0) / m) ** (1.0 / 2.0) * safe
+    # relative RMSE: over the span of the measured curve.
+    span = big(y, starts, axis=0) - small(y, starts, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(span > 0, per / np.where(span > 0, span, 1), np.nan)
+    # Pearson's r.
+    mx = add(x, starts, axis=0) / m
+    my = add(y, starts, axis=0) / m
+    dx = x - mx[seg]
+    dy = y - my[seg]
+    sxy = add(dx * dy, starts, axis=0)
+    sxx = add(dx * dx, starts, axis=0)
+    syy = add(dy * dy, starts, axis=0)
+    defined = ((big(x, starts, axis=0) != small(x, starts, axis=0))
+               & (big(y, starts, axis=0) != small(y, starts, axis=0)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.where(defined, sxy / np.sqrt(np.where(defined, sxx * syy, 1.0)), np.nan)
+    r = np.clip(r, -1.0, 1.0)
+    # Euclidean average.
+    ea = add(np.linalg.norm(x - y, axis=1), starts) / lengths
+    # Derivative difference: np.gradient of each segment (central inside, one-sided at
+    # both ends), as np.gradient computes them.
+    dt = 1.0 / rate
+    gx, gy = np.empty_like(x), np.empty_like(y)
+    for g, f in ((gx, x), (gy, y)):
+        g[1:-1] = (f[2:] - f[:-2]) / (2.0 * dt)
+        g[starts] = (f[starts + 1] - f[starts]) / dt
+        g[ends - 1] = (f[ends - 1] - f[ends - 2]) / dt
+    abs_g = np.abs(gx - gy)
+    deriv_per = add(abs_g, starts, axis=0) / m
+    deriv = add(abs_g.sum(axis=1), starts) / (3 * lengths)
+    out = []
+    for k in range(len(xs)):
+        n = int(lengths[k])
+        per_k, rel_k, r_k = per[k].copy(), rel[k].copy(), r[k].copy()
+        out.append(CurveComparison(
+            p=2.0, n_frames=n, n_valid_frames=n, labels=GRF_COMPONENTS,
+            rms_p=float(overall[k]), rmse=float(overall[k]),
+            relative_rmse=st._nanmean(rel_k), correlation_average=st._nanmean(r_k),
+            euclidean_average=float(ea[k]), derivative_difference=float(deriv[k]),
+            rms_p_per_component=per_k, rmse_per_component=per_k.copy(),
+            relative_rmse_per_component=rel_k, pearson_r_per_component=r_k,
+            derivative_difference_per_component=deriv_per[k].copy()))
+    return out
 
 
 @dataclass(frozen=True, eq=False)

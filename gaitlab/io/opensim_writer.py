@@ -292,7 +292,11 @@ def _ready_parts(o, out: list[str], level: int, step: str) -> None:
             first = False
             out.append(_encode_str(str(k)))
             out.append(": ")
-            _ready_parts(v, out, level + 1, step)
+            # Plain floats (most leaves) written here: a call each costs more than this.
+            if type(v) is float:
+                out.append(float.__repr__(v) if math.isfinite(v) else "null")
+            else:
+                _ready_parts(v, out, level + 1, step)
         out.append("\n" + step * level + "}")
     elif isinstance(o, list | tuple):
         if not o:
@@ -303,7 +307,10 @@ def _ready_parts(o, out: list[str], level: int, step: str) -> None:
         for v in o:
             out.append(("[" if first else ",") + inner)
             first = False
-            _ready_parts(v, out, level + 1, step)
+            if type(v) is float:
+                out.append(float.__repr__(v) if math.isfinite(v) else "null")
+            else:
+                _ready_parts(v, out, level + 1, step)
         out.append("\n" + step * level + "]")
     elif isinstance(o, np.ndarray):
         _ready_parts(o.tolist(), out, level, step)

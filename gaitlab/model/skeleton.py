@@ -378,9 +378,12 @@ class Skeleton:
                 v = q[:, f.coordinate]
                 if f.sigma == 0:
                     c, s_ = np.cos(v)[:, None], np.sin(v)[:, None]
-                    x, y = r[:, :, 0].copy(), r[:, :, 1].copy()
-                    r[:, :, 0] = c * x + s_ * y
+                    # Both new columns from the old ones before either is written
+                    # (the same products, without copying the columns first).
+                    x, y = r[:, :, 0], r[:, :, 1]
+                    col0 = c * x + s_ * y
                     r[:, :, 1] = c * y - s_ * x
+                    r[:, :, 0] = col0
                 elif f.sigma == 1:
                     p = p + v[:, None] * r[:, :, 2]
             rot_w[k], pos_w[k] = r, p
