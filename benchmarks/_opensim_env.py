@@ -73,6 +73,21 @@ def opensim_python(log=print) -> tuple[Path | None, str]:
     return py, "venv created"
 
 
+def opensim_or_report(skip: bool, result: dict) -> tuple[Path | None, str]:
+    """The OpenSim interpreter for a benchmark and how it was had (see
+    :func:`opensim_python`); None after printing why there is none (``skip``:
+    ``--no-opensim``) and the benchmark's own JSON line ``result``."""
+    if skip:
+        print("\nOpenSim: skipped (--no-opensim)")
+        print(json.dumps(result))
+        return None, "skipped"
+    py, how = opensim_python()
+    if py is None:
+        print(f"\nOpenSim: NOT AVAILABLE ({how}); gaitlab's numbers above only")
+        print(json.dumps(result))
+    return py, how
+
+
 def run_opensim(python: Path, task: str, args: dict, timeout_s: float = 900) -> dict:
     """Run ``_opensim_worker.py task`` with ``args``; its JSON result (``error`` on failure).
 

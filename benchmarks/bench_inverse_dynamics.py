@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
-from _opensim_env import opensim_python, opensim_version, run_opensim  # noqa: E402
+from _opensim_env import opensim_or_report, opensim_version, run_opensim  # noqa: E402
 from _pipeline import analyze_file, has_torques  # noqa: E402
 
 TARGET_ID = 100.0
@@ -145,14 +145,8 @@ def main() -> int:
                     "gaitlab_id_long_per_frame_cpu_s": g_id_long.cpu_s / nl,
                     "gaitlab_e2e_cpu_s": g_e2e.cpu_s, "gaitlab_e2e_frames": nw,
                     "gaitlab_e2e_full_cpu_s": g_e2e_full.cpu_s}
-    if args.no_opensim:
-        print("\nOpenSim: skipped (--no-opensim)")
-        print(json.dumps(result))
-        return 0
-    py, how = opensim_python()
+    py, how = opensim_or_report(args.no_opensim, result)
     if py is None:
-        print(f"\nOpenSim: NOT AVAILABLE ({how}); gaitlab's numbers above only")
-        print(json.dumps(result))
         return 0
 
     # ---------------------------------------------------------------- OpenSim

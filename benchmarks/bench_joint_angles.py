@@ -43,7 +43,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
-from _opensim_env import opensim_python, opensim_version, run_opensim  # noqa: E402
+from _opensim_env import opensim_or_report, opensim_version, run_opensim  # noqa: E402
 
 TARGET = 200.0
 
@@ -219,14 +219,8 @@ def main() -> int:
                     "gaitlab_cpu_s": g.cpu_s, "gaitlab_wall_s": g.wall_s,
                     "gaitlab_read_cpu_s": g_read.cpu_s, "gaitlab_model_cpu_s": g_model.cpu_s,
                     "gaitlab_long_per_frame_cpu_s": g_long.cpu_s / lf, "cold_start": cold}
-    if args.no_opensim:
-        print("\nOpenSim: skipped (--no-opensim)")
-        print(json.dumps(result))
-        return 0
-    py, how = opensim_python()
+    py, how = opensim_or_report(args.no_opensim, result)
     if py is None:
-        print(f"\nOpenSim: NOT AVAILABLE ({how}); gaitlab's numbers above only")
-        print(json.dumps(result))
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         o = run_opensim(py, "ik", {"model": str(C.MODEL_OSIM), "trc": str(C.WALK_TRC),

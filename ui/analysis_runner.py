@@ -11,19 +11,13 @@ then the folder and the analysis' summary are stored; a cancelled job stores not
 
 from __future__ import annotations
 
-import importlib
-import json
-import shutil
-import tempfile
-from collections.abc import Callable
 from dataclasses import fields
-from pathlib import Path
 from typing import Any
 
 from gaitlab.database.project import Project
-from gaitlab.jobs import Job, Progress
+from gaitlab.jobs import Job
 
-__all__ = ["analysis_job", "core_analyze_trial", "settings_for_core", "static_trial_id",
+__all__ = ["analysis_job", "settings_for_core", "static_trial_id",
            "STATIC_PREFIX"]
 
 #: How the panel names a static trial of the project: ``trial:<id>``.
@@ -42,19 +36,6 @@ def static_trial_id(value: Any, project: Project | None = None) -> int | None:
         for t in project.trials():
             if t.source_sha256 == value["sha256"]:
                 return t.id
-    return None
-
-
-def core_analyze_trial() -> Callable[..., Job[Any]] | None:
-    """The core's ``analyze_trial`` (None when this core has none)."""
-    for mod in ("gaitlab.analysis", "gaitlab.analysis.trial", "gaitlab.analysis.analyze"):
-        try:
-            m = importlib.import_module(mod)
-        except ImportError:
-            continue
-        fn = getattr(m, "analyze_trial", None)
-        if callable(fn):
-            return fn
     return None
 
 
@@ -82,38 +63,8 @@ def settings_for_core(settings: dict[str, Any], project: Project | None = None
 
 def analysis_job(project: Project, trial_id: int, settings: dict[str, Any]) -> Job[Any]:
     """Analyse ``trial_id`` with ``settings`` and store the result in ``project``."""
+    from gaitlab.analysis.analyze import AnalysisSettings
+    from gaitlab.analysis.trial import analyze_trial
+
     kw = settings_for_core(settings, project)
-    fn = core_analyze_trial()
-    if fn is not None:
-        from gaitlab.analysis.analyze import AnalysisSettings
-
-        result = yield from fn(project, trial_id, AnalysisSettings(**kw))
-        return result
-    return (yield from _analyse_and_store(project, trial_id, kw))
-
-
-def _analyse_and_store(project: Project, trial_id: int, kw: dict[str, Any]) -> Job[Any]:
-    from gaitlab.analysis.analyze import AnalysisSettings, analyze
-
-    yield Progress(0.0, "reading the trial")
-    capture = project.load_capture(trial_id)
-    tmp = Path(tempfile.mkdtemp(prefix="gaitlab-analysis-"))
-    try:
-        settings = AnalysisSettings(out_dir=tmp, **kw).validate()
-        job = analyze(capture, settings)
-        try:
-            while True:
-                step = next(job)
-                yield Progress(0.02 + 0.9 * step.fraction, step.message)
-        except StopIteration as stop:
-            result = stop.value
-        summary = getattr(result, "summary", None) or {}
-        if not summary and (tmp / "summary.json").is_file():
-            summary = json.loads((tmp / "summary.json").read_text(encoding="utf-8"))
-        stored = {k: v for k, v in settings.to_dict().items() if k != "out_dir"}
-        yield Progress(0.95, "storing")
-        record = project.store_analysis(trial_id, stored, tmp, summary)
-        yield Progress(1.0, "done")
-        return record, result
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return (yield from analyze_trial(project, trial_id, AnalysisSettings(**kw)))

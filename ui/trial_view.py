@@ -16,14 +16,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitlab.capture.model import Capture, ForcePlate, LabFrame
-from gaitlab.dynamics.body_motion import GRAVITY
+from gaitlab.gravity import GRAVITY_M_S2
 
 from .analysis_overlay import AnalysisOverlay
 
 __all__ = ["PlateView", "TrialView", "G"]
 
 #: Standard gravity, m/s², for turning a mass into a body weight.
-G = float(np.linalg.norm(GRAVITY))
+G = GRAVITY_M_S2
 
 
 @dataclass(frozen=True, eq=False)

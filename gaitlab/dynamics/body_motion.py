@@ -13,11 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from gaitlab.gravity import GRAVITY
+
 __all__ = ["GRAVITY", "SegmentMotion", "FootContactPoints", "BodyMotion", "cross", "rotate",
            "rotate_t", "nan_to_zero"]
 
-#: Gravitational acceleration, m/s², canonical frame (Z up).
-GRAVITY = np.array([0.0, 0.0, -9.81])
 # Frames per block of BodyMotion.stacked's computation.
 _BLOCK_FRAMES = 8192
 

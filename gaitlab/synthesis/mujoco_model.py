@@ -42,6 +42,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gaitlab.errors import ParameterError
+from gaitlab.gravity import GRAVITY_M_S2
 from gaitlab.model.body_model import BodyModel, SegmentModel, Subject
 from gaitlab.model.skeleton import (
     OPENSIM_GROUND,
@@ -66,8 +67,6 @@ __all__ = [
 
 #: Radius of the contact spheres under each foot, m.
 SPHERE_RADIUS_M = 0.02
-#: Gravity of the model, m/s² (gaitlab's GRAVITY).
-GRAVITY_M_S2 = 9.81
 
 # Foot width at the heel and at the metatarsal heads as fractions of the heel-to-toe
 # length (adult means: 26 cm foot, 6.5 cm heel, 10 cm forefoot; the spheres sit inside

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitlab.errors import ParameterError
+from gaitlab.gravity import GRAVITY_M_S2
 
 __all__ = ["MODES", "GRAVITY_M_S2", "Morphology", "scale_factor", "normalise", "denormalise",
            "unit", "CycleGRF", "cycle_grf", "compare_cycles"]
@@ -29,7 +30,6 @@ __all__ = ["MODES", "GRAVITY_M_S2", "Morphology", "scale_factor", "normalise", "
 #: ``none`` (raw), ``mass`` (per kg, the method's), ``dimensionless`` (Hof 1996).
 MODES = ("none", "mass", "dimensionless")
 KINDS = ("force", "torque")
-GRAVITY_M_S2 = 9.81
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,7 @@ import numpy as np
 from gaitlab.capture.model import Capture, CaptureMetadata, ForcePlate, LabFrame, Markers
 from gaitlab.errors import ParameterError, PhysicsError
 from gaitlab.jobs import Job, Progress
+from gaitlab.json_ready import json_ready
 from gaitlab.synthesis.controller import (
     ControllerSettings,
     Feedforward,
@@ -347,20 +348,8 @@ class ResynthesisReport:
 
 
 def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.bool_ | bool):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        v = float(obj)
-        return round(v, 6) if np.isfinite(v) else None
-    return obj
+    """The report's JSON: :func:`~gaitlab.json_ready.json_ready`, six decimals."""
+    return json_ready(obj, digits=6)
 
 
 def _lowpass(x: np.ndarray, rate: float, cutoff: float) -> np.ndarray:

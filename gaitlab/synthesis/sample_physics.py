@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gaitlab.gravity import GRAVITY_M_S2
 from gaitlab.synthesis.sample_character import Character
 from gaitlab.synthesis.sample_gait import ANGLE_CONVENTIONS, JOINTS, GaitMotion, euler_yxz
 
@@ -49,7 +50,6 @@ __all__ = [
     "anatomical",
 ]
 
-GRAVITY_M_S2 = 9.81
 _FD_STEP_S = 1e-4
 _TORQUE_WEIGHT = 1.0e4  # (N·m per m of COP shift)^2: 1 N·m of free moment costs 1 cm
 
