@@ -222,7 +222,7 @@ def test_a_study_can_be_cancelled_then_run(window, project_dir, qtbot, tmp_path)
     assert worker is not None and dlg.cancel_button.isEnabled()
     worker.progress.connect(lambda _f, m: dlg.cancel_button.click()
                             if m.startswith("erect =") else None)
-    qtbot.waitUntil(lambda: not dlg.is_running and dlg.worker is None, timeout=60_000)
+    qtbot.waitUntil(lambda: not dlg.is_running, timeout=60_000)
     assert dlg.result is None and "cancelled" in dlg.status.text()
     messages = [m for _f, m in dlg.progress_log]
     assert "erect = 0.9" in messages and "writing the table and plots" not in messages
@@ -232,7 +232,7 @@ def test_a_study_can_be_cancelled_then_run(window, project_dir, qtbot, tmp_path)
     # run again with two values, to the end
     dlg.values_edit.setText("0.9 1.1")
     worker = dlg.run()
-    qtbot.waitUntil(lambda: dlg.worker is None, timeout=60_000)
+    qtbot.waitUntil(lambda: not dlg.is_running, timeout=60_000)
     assert dlg.result is not None, dlg.status.text()
     doc = json.loads((out / "table.json").read_text())
     assert [r["value"] for r in doc["rows"]] == [0.9, 1.1]

@@ -44,6 +44,7 @@ from gaitlab.database.project import Project, TrialRecord
 
 from .analysis_runner import STATIC_PREFIX, static_trial_id
 from .analysis_tables import STAT_COLUMNS, AnalysisTables, CheckRow, fmt
+from .job_controls import JobControls
 from .workers import JobWorker
 
 __all__ = ["AnalysisPanel", "DEFAULT_SETTINGS", "VERDICT_COLOURS"]
@@ -132,10 +133,8 @@ class AnalysisPanel(QWidget):
         super().__init__(parent)
         self.project: Project | None = None
         self.trial: TrialRecord | None = None
-        self.worker: JobWorker | None = None
         self._settings: dict[int, dict[str, Any]] = {}
         self._running_trial: int | None = None
-        self.progress_log: list[tuple[float, str]] = []
 
         self.title = QLabel("<i>No trial open</i>", self)
         self.title.setWordWrap(True)
@@ -199,13 +198,16 @@ class AnalysisPanel(QWidget):
                                    "store it in the project")
         self.run_button.clicked.connect(self._run_clicked)
         self.cancel_button = QPushButton("Cancel", self)
-        self.cancel_button.setEnabled(False)
         self.cancel_button.clicked.connect(self.cancel)
         self.progress = QProgressBar(self)
-        self.progress.setRange(0, 1000)
-        self.progress.setValue(0)
         self.progress.setTextVisible(True)
         self.progress.setFormat("")
+        self.job = JobControls(self.progress, self.cancel_button, self)
+        self.job.progress.connect(self._on_progress)
+        self.job.finished.connect(self._on_finished)
+        self.job.failed.connect(self._on_failed)
+        self.job.cancelled.connect(self._on_cancelled)
+        self.job.done.connect(self._on_done)
         buttons = QHBoxLayout()
         buttons.addWidget(self.run_button)
         buttons.addWidget(self.cancel_button)
@@ -347,7 +349,17 @@ class AnalysisPanel(QWidget):
 
     @property
     def is_running(self) -> bool:
-        return self.worker is not None and self.worker.is_running
+        return self.job.is_running
+
+    @property
+    def worker(self) -> JobWorker | None:
+        """The last analysis' worker (kept after it ends)."""
+        return self.job.worker
+
+    @property
+    def progress_log(self) -> list[tuple[float, str]]:
+        """The last analysis' ``(fraction, message)`` steps, in order."""
+        return self.job.progress_log
 
     def _run_clicked(self) -> None:
         try:
@@ -367,38 +379,22 @@ class AnalysisPanel(QWidget):
         from .analysis_runner import analysis_job
 
         project, trial, settings = self.project, self.trial, self.settings()
-        worker = JobWorker(lambda: analysis_job(project, trial.id, settings), self)
-        self.worker = worker
         self._running_trial = trial.id
-        self.progress_log = []
-        worker.progress.connect(self._on_progress)
-        worker.finished.connect(self._on_finished)
-        worker.failed.connect(self._on_failed)
-        worker.cancelled.connect(self._on_cancelled)
-        worker.done.connect(self._on_done)
         self.run_button.setEnabled(False)
-        self.cancel_button.setEnabled(True)
-        self.progress.setValue(0)
         self.progress.setFormat("starting…")
         self.status.setText(f"Analysing {trial.name}…")
-        worker.start()
-        return worker
+        return self.job.start(lambda: analysis_job(project, trial.id, settings))
 
     def cancel(self) -> None:
         """Stop the running analysis at its next step (nothing is stored)."""
-        if self.worker is not None and self.worker.is_running:
-            self.worker.cancel()
-            self.cancel_button.setEnabled(False)
+        if self.job.cancel():
             self.progress.setFormat("cancelling…")
 
     def _on_progress(self, fraction: float, message: str) -> None:
-        self.progress_log.append((fraction, message))
-        self.progress.setValue(int(round(1000 * min(max(fraction, 0.0), 1.0))))
         self.progress.setFormat(f"{message or 'working'} – %p%")
 
     def _on_finished(self, result: object) -> None:
         tid = self._running_trial
-        self.progress.setValue(1000)
         if getattr(result, "cached", False):  # the core found it stored with these settings
             self.progress.setFormat("already in the project")
             self.status.setText("This analysis (same settings, same gaitlab) was already "
@@ -415,21 +411,17 @@ class AnalysisPanel(QWidget):
         self.message.emit(f"analysis failed: {message}")
 
     def _on_cancelled(self) -> None:
-        self.progress.setValue(0)
         self.progress.setFormat("cancelled")
         self.status.setText("Analysis cancelled; nothing was stored.")
         self.message.emit("analysis cancelled")
 
     def _on_done(self) -> None:
-        self.cancel_button.setEnabled(False)
         self.run_button.setEnabled(self.trial is not None)
         self._running_trial = None
 
     def shutdown(self) -> None:
         """Stop a running analysis and wait for its thread (the window is closing)."""
-        if self.worker is not None and self.worker.is_running:
-            self.worker.cancel()
-            self.worker.wait()
+        self.job.shutdown()
 
     # ------------------------------------------------------------------ tables
 

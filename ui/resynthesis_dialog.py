@@ -5,7 +5,7 @@ What ``gaitlab resynthesize PROJECT TRIAL [--target-mass KG] [--scale S] [--cycl
 trial's -- its subject's mass and stature, or a derived trial's own morphology -- or a
 custom scale and mass), the gait cycles to simulate and the new trial's name.  The core's
 job (:func:`gaitlab.synthesis.resynthesis.resynthesize`) runs in a
-:class:`~gaitlab_ui.workers.JobWorker` with a progress bar and Cancel; a cancelled run
+:class:`~gaitlab_ui.job_controls.JobControls` (progress bar, Cancel); a cancelled run
 stores nothing (the job stores the new trial in one transaction at its end, and the
 dialog gives no cancel point once that has begun).  When it ends the dialog shows the
 report's numbers -- tracking error, feedback share, root assist, contact GRF against the
@@ -45,6 +45,7 @@ from gaitlab.database.project import Project, TrialRecord
 from gaitlab.errors import GaitlabError
 from gaitlab.jobs import Job, run_job
 
+from .job_controls import JobControls
 from .workers import JobWorker
 
 __all__ = ["Morphology", "ResynthesisDialog", "morphology_of", "report_rows",
@@ -160,7 +161,6 @@ class ResynthesisDialog(QDialog):
         self.project = project
         self.source = project.trial(int(trial_id))
         self.source_morphology = morphology_of(project, self.source)
-        self.worker: JobWorker | None = None
         self.new_trial: TrialRecord | None = None
         self.report: dict[str, Any] | None = None
         self.error: str | None = None
@@ -209,8 +209,6 @@ class ResynthesisDialog(QDialog):
         form.addRow("New trial's name", self.name)
 
         self.progress = QProgressBar(self)
-        self.progress.setRange(0, 1000)
-        self.progress.setValue(0)
         self.status = QLabel("", self)
         self.status.setWordWrap(True)
         self.status.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
@@ -227,7 +225,6 @@ class ResynthesisDialog(QDialog):
         self.run_button = QPushButton("Resynthesize", self)
         self.run_button.setDefault(True)
         self.cancel_button = QPushButton("Cancel", self)
-        self.cancel_button.setEnabled(False)
         self.close_button = QPushButton("Close", self)
         self.buttons.addButton(self.run_button, QDialogButtonBox.ButtonRole.ActionRole)
         self.buttons.addButton(self.cancel_button, QDialogButtonBox.ButtonRole.RejectRole)
@@ -235,6 +232,12 @@ class ResynthesisDialog(QDialog):
         self.run_button.clicked.connect(self._on_run_clicked)
         self.cancel_button.clicked.connect(self.cancel)
         self.close_button.clicked.connect(self.accept)
+        self.job = JobControls(self.progress, self.cancel_button, self)
+        self.job.progress.connect(self._on_progress)
+        self.job.finished.connect(self._on_finished)
+        self.job.failed.connect(self._show_error)
+        self.job.cancelled.connect(self._on_cancelled)
+        self.job.done.connect(self._on_done)
 
         layout = QVBoxLayout(self)
         layout.addWidget(self.heading)
@@ -335,7 +338,12 @@ class ResynthesisDialog(QDialog):
 
     @property
     def is_running(self) -> bool:
-        return self.worker is not None and self.worker.is_running
+        return self.job.is_running
+
+    @property
+    def worker(self) -> JobWorker | None:
+        """The last run's worker (kept after it ends)."""
+        return self.job.worker
 
     def _on_run_clicked(self) -> None:
         try:
@@ -356,31 +364,20 @@ class ResynthesisDialog(QDialog):
         project, trial_id = self.project, self.source.id
         self.new_trial, self.report, self.error, self.was_cancelled = None, None, None, False
         self.table.setRowCount(0)
-        worker = JobWorker(lambda: resynthesis_job(project, trial_id, settings, name), self)
-        worker.progress.connect(self._on_progress)
-        worker.finished.connect(self._on_finished)
-        worker.failed.connect(self._show_error)
-        worker.cancelled.connect(self._on_cancelled)
-        worker.done.connect(self._on_done)
-        self.worker = worker
-        self._set_running(True)
-        self.progress.setValue(0)
         self.status.setText("starting…")
-        worker.start()
+        worker = self.job.start(lambda: resynthesis_job(project, trial_id, settings, name))
+        self._set_running(True)
         return worker
 
     def _set_running(self, on: bool) -> None:
         for w in (self.target, self.cycles, self.name, self.run_button, self.close_button):
             w.setEnabled(not on)
-        self.cancel_button.setEnabled(on)
         self._on_target()
 
     def cancel(self) -> None:
         """Stop the run at its next step (nothing is stored); close when idle."""
-        if self.is_running:
+        if self.job.cancel():
             self.status.setText("cancelling…")
-            self.cancel_button.setEnabled(False)
-            self.worker.cancel()
         else:
             self.reject()
 
@@ -392,12 +389,9 @@ class ResynthesisDialog(QDialog):
 
     def shutdown(self) -> None:
         """Cancel a run and wait for its thread (the window is closing)."""
-        if self.is_running:
-            self.worker.cancel()
-            self.worker.wait()
+        self.job.shutdown()
 
     def _on_progress(self, fraction: float, message: str) -> None:
-        self.progress.setValue(int(round(1000 * min(max(fraction, 0.0), 1.0))))
         self.status.setText(message)
         if fraction >= STORING_FRACTION:
             self.cancel_button.setEnabled(False)  # the trial is being written
@@ -407,7 +401,6 @@ class ResynthesisDialog(QDialog):
             new, resyn = result
             self.new_trial = new
             self.report = resyn.report.to_dict()
-            self.progress.setValue(1000)
             rows = report_rows(self.report)
             self.table.setRowCount(len(rows))
             for i, (label, value) in enumerate(rows):
@@ -430,7 +423,6 @@ class ResynthesisDialog(QDialog):
 
     def _on_cancelled(self) -> None:
         self.was_cancelled = True
-        self.progress.setValue(0)
         self.status.setText("resynthesis cancelled: nothing was added to the project")
 
     def _on_done(self) -> None:

@@ -48,6 +48,7 @@ from gaitlab.jobs import Job, Progress
 
 from .adaptation_dialogs import finish_worker
 from .analysis_tables import fmt
+from .job_controls import JobControls
 from .workers import JobWorker
 
 __all__ = ["StudyDialog", "study_job", "parse_values", "TABLE_COLUMNS"]
@@ -148,9 +149,7 @@ class StudyDialog(QDialog):
         self.project, self.trial = project, trial
         self.setWindowTitle(f"Influence study — {trial.name}")
         self.resize(860, 560)
-        self.worker: JobWorker | None = None
         self.result = None
-        self.progress_log: list[tuple[float, str]] = []
 
         self.kind = QComboBox(self)
         for k in KINDS:
@@ -188,14 +187,19 @@ class StudyDialog(QDialog):
         self.error.setWordWrap(True)
         self.error.setStyleSheet("color:#c0392b")
         self.progress = QProgressBar(self)
-        self.progress.setRange(0, 1000)
         self.status = QLabel("", self)
         self.status.setWordWrap(True)
         self.run_button = QPushButton("Run study", self)
         self.run_button.clicked.connect(self.run)
         self.cancel_button = QPushButton("Cancel study", self)
-        self.cancel_button.setEnabled(False)
         self.cancel_button.clicked.connect(self.cancel)
+        self.job = JobControls(self.progress, self.cancel_button, self)
+        self.job.progress.connect(self._on_progress)
+        self.job.finished.connect(self._on_finished)
+        self.job.failed.connect(lambda msg: self.status.setText(f"study failed: {msg}"))
+        self.job.cancelled.connect(lambda: self.status.setText(
+            "study cancelled: nothing was written"))
+        self.job.done.connect(self._on_done)
         self.close_button = QPushButton("Close", self)
         self.close_button.clicked.connect(self.reject)
         buttons = QHBoxLayout()
@@ -257,7 +261,7 @@ class StudyDialog(QDialog):
             self.run_button.setEnabled(False)
             return False
         self.error.setText("")
-        self.run_button.setEnabled(self.worker is None)
+        self.run_button.setEnabled(not self.is_running)
         return True
 
     def _browse(self) -> None:
@@ -270,58 +274,50 @@ class StudyDialog(QDialog):
 
     def run(self) -> JobWorker | None:
         """Start the study in the background (returns its worker, or None if invalid)."""
-        if self.worker is not None or not self._validate():
+        if self.is_running or not self._validate():
             return None
         project, tid = self.project, self.trial.id
         kind, values = self.kind.currentData(), self.values()
         out = Path(self.out_edit.text().strip()).expanduser()
         workers, rule = self.workers.value(), self.mass_rule.currentData()
         self.result = None
-        self.progress_log = []
         self.table.setRowCount(0)
         self.fit_label.setText("")
         self.files_label.setText("")
-        self.progress.setValue(0)
-        w = JobWorker(lambda: study_job(project, tid, kind, values, out, workers=workers,
-                                        mass_rule=rule), self)
-        w.progress.connect(self._on_progress)
-        w.finished.connect(self._on_finished)
-        w.failed.connect(lambda msg: self.status.setText(f"study failed: {msg}"))
-        w.cancelled.connect(lambda: self.status.setText(
-            "study cancelled: nothing was written"))
-        w.done.connect(self._on_done)
-        self.worker = w
-        self.run_button.setEnabled(False)
-        self.cancel_button.setEnabled(True)
         self.status.setText(f"{kind} study of {self.trial.name}: {len(values)} values…")
-        w.start()
+        w = self.job.start(lambda: study_job(project, tid, kind, values, out,
+                                             workers=workers, mass_rule=rule))
+        self.run_button.setEnabled(False)
         return w
 
     def cancel(self) -> None:
-        if self.worker is not None:
-            self.worker.cancel()
-            self.cancel_button.setEnabled(False)
+        if self.job.cancel():
             self.status.setText("cancelling (the values being computed finish first)…")
 
     @property
     def is_running(self) -> bool:
-        return self.worker is not None and self.worker.is_running
+        return self.job.is_running
 
-    def _on_progress(self, fraction: float, message: str) -> None:
-        self.progress_log.append((fraction, message))
-        self.progress.setValue(int(1000 * fraction))
+    @property
+    def worker(self) -> JobWorker | None:
+        """The last study's worker (kept after it ends)."""
+        return self.job.worker
+
+    @property
+    def progress_log(self) -> list[tuple[float, str]]:
+        """The last study's ``(fraction, message)`` steps, in order."""
+        return self.job.progress_log
+
+    def _on_progress(self, _fraction: float, message: str) -> None:
         if message:
             self.status.setText(message)
 
     def _on_done(self) -> None:
-        self.worker = None
-        self.cancel_button.setEnabled(False)
         self._validate()
 
     def _on_finished(self, result) -> None:
         try:
             self.result = result
-            self.progress.setValue(1000)
             self._show(result)
             self.study_finished.emit(result)
         except Exception as e:  # noqa: BLE001 - a slot: report, never raise into Qt
@@ -358,7 +354,7 @@ class StudyDialog(QDialog):
 
     def done(self, r: int) -> None:  # noqa: D102 - closing cancels a running study
         try:
-            if self.worker is not None:
+            if self.is_running:
                 finish_worker(self.worker, 120_000)
         except GaitlabError:
             pass
