@@ -30,6 +30,7 @@ import weakref
 import numpy as np
 from numba import njit
 
+from gaitlab.dynamics.body_motion import float_tuple
 from gaitlab.dynamics.newton_euler import JointLoads
 from gaitlab.model._soa import rows_times
 from gaitlab.model.skeleton import OPENSIM_GROUND, TOPOLOGY, Skeleton, kk_transform
@@ -59,12 +60,18 @@ def dof_axes(skeleton: Skeleton, q: np.ndarray) -> dict[str, np.ndarray]:
     (:func:`_axes_kernel`): in numpy each DH frame cost a dozen calls, ~1 ms a capture
     however short, and ~200 MB of rotations on a 10-minute one.
     """
+    out, names = _axes_array(skeleton, q)
+    return {name: out[k] for k, name in enumerate(names)}
+
+
+def _axes_array(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+    """:func:`dof_axes` as one ``(coordinates, n, 3)`` array and the coordinate names."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     constant, antecedent, coordinate, revolute, slot, names = _plan(skeleton)
     out = np.empty((len(names), q.shape[0], 3))
     _axes_kernel(constant, antecedent, coordinate, revolute, slot,
                  np.ascontiguousarray(q), out)
-    return {name: out[k] for k, name in enumerate(names)}
+    return out, names
 
 
 _PLANS: dict[int, tuple] = {}
@@ -142,6 +149,24 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ni,ni->n", a, b)
 
 
+@njit(cache=True, error_model="numpy")
+def _dots_kernel(taus, tau_index, axes, axis_index, sign):  # pragma: no cover - compiled
+    """Column ``c``: ``sign[c] * (taus[tau_index[c]] . axes[axis_index[c]])`` per frame,
+    ``(columns, n)`` (the sums of products in the order ``_dot``'s einsum adds them)."""
+    m = tau_index.shape[0]
+    n = axes.shape[1]
+    out = np.empty((m, n))
+    for c in range(m):
+        tau = taus[tau_index[c]]
+        ax = axes[axis_index[c]]
+        sg = sign[c]
+        for t in range(n):
+            # einsum's order for three terms: (first + third) + second
+            out[c, t] = sg * ((tau[t, 0] * ax[t, 0] + tau[t, 2] * ax[t, 2])
+                              + tau[t, 1] * ax[t, 1])
+    return out
+
+
 def generalized_forces(
     skeleton: Skeleton,
     q: np.ndarray,
@@ -155,34 +180,83 @@ def generalized_forces(
     :class:`gaitlab.kinematics.joint_angles.JointAngles`); loads: the joint loads of the
     same frames; segment_rotation: segment -> ``(n, 3, 3)`` (for riding joints' axes).
     Columns: the root's six (:data:`ROOT_COLUMNS`), then every joint coordinate the
-    skeleton's structure defines, in topology order.
+    skeleton's structure defines, in topology order.  The axes are always those of
+    ``q`` (``axes`` is not used); every torque-on-axis product is one compiled pass
+    (:func:`_dots_kernel`).
     """
-    axes = dof_axes(skeleton, q)
-    out: dict[str, np.ndarray] = {}
-    res_m, res_f = loads.residual_moment, loads.residual_force
-    for name, coord in zip(ROOT_COLUMNS[:3], ("root.rz", "root.rx", "root.ry"), strict=True):
-        out[name] = _dot(res_m, axes[coord])
+    ax, _ = _axes_array(skeleton, q)
+    columns, tau_names, tau_index, axis_index, sign = _columns_plan(skeleton, tuple(loads.joints))
+    res_f = loads.residual_force
+    taus = [loads.residual_moment] + [loads.joints[j].torque for j in tau_names]
+    dots = _dots_kernel(float_tuple(taus), tau_index, ax, axis_index, sign)
     ground = rows_times(res_f, OPENSIM_GROUND)  # components along OpenSim's ground x, y, z
+    out: dict[str, np.ndarray] = {}
+    for name, kind, arg in columns:
+        if kind == "dot":
+            out[name] = dots[arg]
+        elif kind == "ground":
+            out[name] = ground[:, arg]
+        else:
+            # Riding: the coordinates are zero, their axes the parent's rest frame z, x, y.
+            joint_name, parent_name, rest_m, col, sg = arg
+            parent = segment_rotation[parent_name]
+            rest = rows_times(parent.reshape(-1, 3), rest_m).reshape(parent.shape)
+            out[name] = sg * _dot(loads.joints[joint_name].torque, rest[:, :, col])
+    return out
+
+
+_COLUMN_PLANS: dict[tuple, tuple] = {}
+
+
+def _columns_plan(skeleton: Skeleton, joint_names: tuple[str, ...]) -> tuple:
+    """What :func:`generalized_forces` computes for loads with these joints, built once
+    per skeleton and joint set: the columns in order, each ``(name, "dot", row of the
+    kernel's output)``, ``(name, "ground", component)`` or ``(name, "riding", (joint,
+    parent, rest rotation, column, sign))``; the joints whose torques are dotted (after
+    the residual moment, torque 0); and the kernel's torque index, axis slot and sign
+    per dot product."""
+    key = (id(skeleton), joint_names)
+    held = _COLUMN_PLANS.get(key)
+    if held is not None and held[0]() is skeleton:
+        return held[1]
+    names = _plan(skeleton)[5]
+    slot = {name: k for k, name in enumerate(names)}
+    present = set(joint_names)
+    columns: list[tuple[str, str, object]] = []
+    tau_names: list[str] = []
+    jobs: list[tuple[int, int, float]] = []
+    for name, coord in zip(ROOT_COLUMNS[:3], ("root.rz", "root.rx", "root.ry"), strict=True):
+        columns.append((name, "dot", len(jobs)))
+        jobs.append((0, slot[coord], 1.0))
     for k, name in enumerate(ROOT_COLUMNS[3:]):
-        out[name] = ground[:, k]
+        columns.append((name, "ground", k))
     by_name = {j.name: j for j in skeleton.joints}
     for spec in TOPOLOGY:
-        if not spec.coordinates or spec.name not in loads.joints:
+        if not spec.coordinates or spec.name not in present:
             continue
         joint = by_name.get(spec.name)
         if joint is None:
             continue
-        tau = loads.joints[spec.name].torque
         mirror = -1.0 if spec.side < 0 else 1.0
         signs = (1.0, mirror, mirror)
         count = {"ball": 3, "pin": 1}.get(spec.kind(skeleton.structure), 0)
         if joint.kind in ("ball", "pin"):
+            tau_names.append(spec.name)
             for k, dh in enumerate(joint.coordinates):
-                out[column_name(spec.coordinates[k])] = signs[k] * _dot(tau, axes[dh])
+                columns.append((column_name(spec.coordinates[k]), "dot", len(jobs)))
+                jobs.append((len(tau_names), slot[dh], signs[k]))
         elif count:
-            # Riding: the coordinates are zero, their axes the parent's rest frame z, x, y.
-            parent = segment_rotation[spec.parent]
-            rest = rows_times(parent.reshape(-1, 3), joint.rest).reshape(parent.shape)
             for k, col in zip(range(count), (2, 0, 1), strict=False):
-                out[column_name(spec.coordinates[k])] = signs[k] * _dot(tau, rest[:, :, col])
-    return out
+                columns.append((column_name(spec.coordinates[k]), "riding",
+                                (spec.name, spec.parent, joint.rest, col, signs[k])))
+    plan = (tuple(columns), tuple(tau_names),
+            np.array([j[0] for j in jobs], dtype=np.int64),
+            np.array([j[1] for j in jobs], dtype=np.int64),
+            np.array([j[2] for j in jobs], dtype=float))
+    try:
+        ref = weakref.ref(skeleton, lambda _, k=key: _COLUMN_PLANS.pop(k, None))
+    except TypeError:  # not weak-referenceable: not cached
+        return plan
+    if len(_COLUMN_PLANS) < 256:
+        _COLUMN_PLANS[key] = (ref, plan)
+    return plan

@@ -5,6 +5,7 @@ zero-phase low-pass filtering and resampling.  Frames first, vectorised over fra
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.signal import sosfilt_zi, sosfiltfilt
 
 from gaitlab.kinematics.filtering import butterworth_sos
@@ -23,9 +24,12 @@ __all__ = [
     "fill_nan",
     "lowpass",
     "derivative",
+    "lowpass_and_derivative",
     "resample",
     "nanpercentile",
     "nanmedian_columns",
+    "finite_percentile",
+    "finite_median",
 ]
 
 
@@ -151,6 +155,106 @@ def _filtfilt_odd(sos: np.ndarray, x: np.ndarray, edge: int) -> np.ndarray:
     return back[:, ::-1][:, edge:-edge].T.reshape(shape)
 
 
+def lowpass_and_derivative(x: np.ndarray, rate_hz: float, cutoff_hz: float,
+                           order: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """``y = lowpass(x, rate_hz, cutoff_hz, order)`` and ``derivative(y, rate_hz)`` of an
+    ``(n, k)`` array (m -> m and m/s for positions), the same values.
+
+    A finite signal long enough to filter is filtered and differentiated in one compiled
+    pass (:func:`_filtfilt_gradient`: scipy's cascade, padding and initial conditions,
+    numpy's central differences); anything else takes the two functions.
+    """
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    if (x.ndim != 2 or cutoff_hz >= 0.5 * rate_hz or n < 3 * (order + 1) * 2
+            or not np.isfinite(x).all()):
+        y = lowpass(x, rate_hz, cutoff_hz, order)
+        return y, derivative(y, rate_hz)
+    sos = butterworth_sos(order, cutoff_hz / (0.5 * rate_hz))
+    edge = min(n - 1, 3 * 6 * order)
+    return _filtfilt_gradient(sos, _zi_for(sos), np.ascontiguousarray(x), edge,
+                              1.0 / rate_hz)
+
+
+@njit(cache=True, error_model="numpy")
+def _sosfilt_columns(sos, x, zi):  # pragma: no cover - compiled
+    """scipy's ``_sosfilt`` on every column of ``x`` ``(m, k)`` in place (``zi``
+    ``(k, sections, 2)``, in place too): the cascade of sections in direct form II
+    transposed, the same operations in the same order per column.  The columns are
+    the inner loop: their recurrences are independent, so they overlap in the CPU."""
+    ns = sos.shape[0]
+    m, k = x.shape
+    if ns == 2:
+        # the usual 4th-order design: its coefficients and states in locals, not re-read
+        # from memory at every step (the same operations)
+        b00, b01, b02, a04, a05 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
+        b10, b11, b12, a14, a15 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
+        z00 = zi[:, 0, 0].copy()
+        z01 = zi[:, 0, 1].copy()
+        z10 = zi[:, 1, 0].copy()
+        z11 = zi[:, 1, 1].copy()
+        for i in range(m):
+            for c in range(k):
+                x_cur = x[i, c]
+                x_new = b00 * x_cur + z00[c]
+                z00[c] = b01 * x_cur - a04 * x_new + z01[c]
+                z01[c] = b02 * x_cur - a05 * x_new
+                x_cur = x_new
+                x_new = b10 * x_cur + z10[c]
+                z10[c] = b11 * x_cur - a14 * x_new + z11[c]
+                z11[c] = b12 * x_cur - a15 * x_new
+                x[i, c] = x_new
+        zi[:, 0, 0] = z00
+        zi[:, 0, 1] = z01
+        zi[:, 1, 0] = z10
+        zi[:, 1, 1] = z11
+        return
+    for i in range(m):
+        for c in range(k):
+            x_cur = x[i, c]
+            for s in range(ns):
+                x_new = sos[s, 0] * x_cur + zi[c, s, 0]
+                zi[c, s, 0] = sos[s, 1] * x_cur - sos[s, 4] * x_new + zi[c, s, 1]
+                zi[c, s, 1] = sos[s, 2] * x_cur - sos[s, 5] * x_new
+                x_cur = x_new
+            x[i, c] = x_cur
+
+
+@njit(cache=True, error_model="numpy")
+def _filtfilt_gradient(sos, zi, x, edge, dt):  # pragma: no cover - compiled
+    """Per column of ``x`` ``(n, k)``: :func:`_filtfilt_odd` (odd extension by ``edge``
+    samples, forwards and backwards from the steady state scaled by the end sample),
+    then ``np.gradient`` with spacing ``dt`` s.  Returns both ``(n, k)``."""
+    n, k = x.shape
+    m = n + 2 * edge
+    ns = zi.shape[0]
+    work = np.empty((m, k))
+    for j in range(edge):
+        for c in range(k):
+            work[j, c] = 2 * x[0, c] - x[edge - j, c]
+            work[edge + n + j, c] = 2 * x[n - 1, c] - x[n - 2 - j, c]
+    work[edge:edge + n] = x
+    z = np.empty((k, ns, 2))
+    for _ in range(2):  # forwards, then backwards over the reversed output
+        for c in range(k):
+            v0 = work[0, c]
+            for s in range(ns):
+                z[c, s, 0] = zi[s, 0] * v0
+                z[c, s, 1] = zi[s, 1] * v0
+        _sosfilt_columns(sos, work, z)
+        work = work[::-1].copy()
+    y = work[edge:edge + n].copy()
+    dy = np.zeros((n, k))
+    if n >= 2:
+        for c in range(k):
+            dy[0, c] = (y[1, c] - y[0, c]) / dt
+            dy[n - 1, c] = (y[n - 1, c] - y[n - 2, c]) / dt
+        for i in range(1, n - 1):
+            for c in range(k):
+                dy[i, c] = (y[i + 1, c] - y[i - 1, c]) / (2.0 * dt)
+    return y, dy
+
+
 def _zi_for(sos: np.ndarray) -> np.ndarray:
     """``sosfilt_zi(sos)``, cached by the design's bytes (it solves a linear system per
     section, ~0.5 ms, and the dynamics ask for the same few designs)."""
@@ -243,3 +347,74 @@ def nanmedian_columns(x: np.ndarray) -> np.ndarray:
         if col.size:
             out[j] = np.median(col)
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def _select(v, lo, hi, k):  # pragma: no cover - compiled
+    """Reorder ``v[lo:hi]`` in place so that ``v[k]`` holds the value it would have
+    sorted, no smaller value after it and no larger before it (quickselect, median of
+    three pivots; the selected value is the same whatever the method)."""
+    hi -= 1
+    while hi > lo:
+        mid = (lo + hi) // 2
+        # median of three into v[mid]
+        if v[mid] < v[lo]:
+            v[mid], v[lo] = v[lo], v[mid]
+        if v[hi] < v[lo]:
+            v[hi], v[lo] = v[lo], v[hi]
+        if v[hi] < v[mid]:
+            v[hi], v[mid] = v[mid], v[hi]
+        pivot = v[mid]
+        i, j = lo, hi
+        while i <= j:
+            while v[i] < pivot:
+                i += 1
+            while v[j] > pivot:
+                j -= 1
+            if i <= j:
+                v[i], v[j] = v[j], v[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return
+
+
+@njit(cache=True, error_model="numpy")
+def finite_percentile(v, q):  # pragma: no cover - compiled
+    """``np.nanpercentile(v, q)`` (``q`` in %) of a 1-D float array, the same value:
+    numpy's "linear" virtual index ``(n - 1) q / 100`` over the ``n`` values that are
+    not NaN and its interpolation formula (``_lerp``); NaN when every value is."""
+    w = v[~np.isnan(v)]
+    n = w.shape[0]
+    if n == 0:
+        return np.nan
+    virtual = (n - 1) * (q / 100)
+    below = np.floor(virtual)
+    k = min(max(int(below), 0), n - 1)
+    _select(w, 0, n, k)
+    a = w[k]
+    if k + 1 >= n:
+        return a
+    b = w[k + 1:].min()
+    t = virtual - below
+    diff = b - a
+    return b - diff * (1 - t) if t >= 0.5 else a + diff * t
+
+
+@njit(cache=True, error_model="numpy")
+def finite_median(v):  # pragma: no cover - compiled
+    """``np.nanmedian(v)`` of a 1-D float array, the same value (the mean of the two
+    middle values for an even count, as ``np.median``); NaN when every value is NaN."""
+    w = v[~np.isnan(v)]
+    n = w.shape[0]
+    if n == 0:
+        return np.nan
+    k = (n - 1) // 2
+    _select(w, 0, n, k)
+    if n % 2 == 1:
+        return w[k]
+    return (w[k] + w[k + 1:].min()) / 2.0

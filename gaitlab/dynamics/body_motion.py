@@ -18,10 +18,6 @@ from gaitlab.gravity import GRAVITY
 __all__ = ["GRAVITY", "SegmentMotion", "FootContactPoints", "BodyMotion", "cross", "rotate",
            "rotate_t", "nan_to_zero"]
 
-# Frames per block of BodyMotion.stacked's computation.
-_BLOCK_FRAMES = 8192
-
-
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` of vectors on the last axis (``(..., 3)``, broadcast), the same values.
 
@@ -39,18 +35,53 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
-def _moment_com(rot, inertia, w, dw, out):  # pragma: no cover - compiled
-    """``I w' + w x I w`` per segment and frame, ``I = R I_local R^T``, as
-    ``R (I_local (R^T v))`` -- the same sums of products, in the same order, as
-    :func:`rotate`, :func:`rotate_t` and :func:`cross`."""
-    for s in range(rot.shape[0]):
+def float_tuple(arrays) -> tuple[np.ndarray, ...]:
+    """``arrays`` as a tuple of writeable C-contiguous float64 arrays (each one as it is
+    when it already is one, else a copy), so that a compiled kernel sees one type for
+    them all and takes them without stacking (a stack copies every array, ~20-60 us)."""
+    t = tuple(arrays)
+    for a in t:
+        if type(a) is not np.ndarray or a.dtype != _F8:
+            break
+        flags = a.flags
+        if not (flags.c_contiguous and flags.writeable):
+            break
+    else:
+        return t
+    return tuple(np.array(x, dtype=float, order="C") for x in t)
+
+
+_F8 = np.dtype(np.float64)
+
+
+@njit(cache=True, error_model="numpy")
+def _segment_dynamics(mass, inertia, gravity, coms, accs, rots, ws,
+                      dws):  # pragma: no cover - compiled
+    """Per segment ``s`` (tuples of its ``(n, 3)`` / ``(n, 3, 3)`` arrays) and frame: the
+    centre of mass ``(S, n, 3)``, ``m (a - g)`` and ``I w' + w x I w`` with ``I = R
+    I_local R^T`` computed as ``R (I_local (R^T v))`` -- the same sums of products, in
+    the same order, as :func:`rotate`, :func:`rotate_t` and :func:`cross` -- and the
+    mass-weighted sum of the centres of mass over the segments in order (``(n, 3)``,
+    to be divided by the total mass)."""
+    ns = len(coms)
+    n = coms[0].shape[0]
+    com = np.empty((ns, n, 3))
+    force = np.empty((ns, n, 3))
+    moment = np.empty((ns, n, 3))
+    weighted = np.zeros((n, 3))
+    res = np.empty((2, 3))
+    for s in range(ns):
+        c, acc, rot, w, dw = coms[s], accs[s], rots[s], ws[s], dws[s]
         il = inertia[s]
-        for t in range(rot.shape[1]):
-            r = rot[s, t]
-            res = np.empty((2, 3))
+        m = mass[s]
+        for t in range(n):
+            for i in range(3):
+                com[s, t, i] = c[t, i]
+                force[s, t, i] = m * (acc[t, i] - gravity[i])
+                weighted[t, i] += m * c[t, i]
+            r = rot[t]
             for k in range(2):
-                v = w[s, t] if k == 0 else dw[s, t]
+                v = w[t] if k == 0 else dw[t]
                 l0 = r[0, 0] * v[0] + r[1, 0] * v[1] + r[2, 0] * v[2]
                 l1 = r[0, 1] * v[0] + r[1, 1] * v[1] + r[2, 1] * v[2]
                 l2 = r[0, 2] * v[0] + r[1, 2] * v[1] + r[2, 2] * v[2]
@@ -59,10 +90,25 @@ def _moment_com(rot, inertia, w, dw, out):  # pragma: no cover - compiled
                 m2 = il[2, 0] * l0 + il[2, 1] * l1 + il[2, 2] * l2
                 for i in range(3):
                     res[k, i] = r[i, 0] * m0 + r[i, 1] * m1 + r[i, 2] * m2
-            a = w[s, t]
-            out[s, t, 0] = res[1, 0] + (a[1] * res[0, 2] - a[2] * res[0, 1])
-            out[s, t, 1] = res[1, 1] + (a[2] * res[0, 0] - a[0] * res[0, 2])
-            out[s, t, 2] = res[1, 2] + (a[0] * res[0, 1] - a[1] * res[0, 0])
+            a = w[t]
+            moment[s, t, 0] = res[1, 0] + (a[1] * res[0, 2] - a[2] * res[0, 1])
+            moment[s, t, 1] = res[1, 1] + (a[2] * res[0, 0] - a[0] * res[0, 2])
+            moment[s, t, 2] = res[1, 2] + (a[0] * res[0, 1] - a[1] * res[0, 0])
+    return com, force, moment, weighted
+
+
+_BIG = float(np.finfo(float).max)
+
+
+@njit(cache=True, error_model="numpy")
+def nan_to_num_scalar(x):  # pragma: no cover - compiled
+    """``np.nan_to_num`` of one float, for the kernels: NaN to 0, infinities to the
+    largest floats."""
+    if np.isnan(x):
+        return 0.0
+    if np.isinf(x):
+        return _BIG if x > 0 else -_BIG
+    return x
 
 
 def nan_to_zero(x: np.ndarray) -> np.ndarray:
@@ -189,9 +235,7 @@ class BodyMotion:
 
     @functools.cached_property
     def _centre_of_mass(self) -> np.ndarray:
-        m = np.array([s.mass_kg for s in self.segments])
-        c = np.stack([s.com for s in self.segments])
-        return np.einsum("s,sni->ni", m, c) / m.sum()
+        return self._dynamics[4]
 
     @functools.cached_property
     def stacked(self) -> dict[str, np.ndarray]:
@@ -201,30 +245,26 @@ class BodyMotion:
         ``force`` ``m (a - g)`` N and ``moment_com`` ``I w' + w x I w`` N·m about its own
         centre of mass, ``(S, n, 3)``.
         """
-        segs = self.segments
-        n = self.n_frames
-        mass = np.array([s.mass_kg for s in segs], dtype=float)
-        inertia = np.ascontiguousarray(np.stack([np.asarray(s.inertia_local, float)
-                                                 for s in segs]))
-        com = np.stack([s.com for s in segs])
-        force = np.empty(com.shape)
-        moment = np.empty(com.shape)
-        # In blocks of frames: the temporaries (rotations, both velocities) stay small
-        # on a long capture.
-        for a in range(0, max(n, 1), _BLOCK_FRAMES):
-            b = min(n, a + _BLOCK_FRAMES)
-            acc = np.stack([s.com_acceleration[a:b] for s in segs])
-            force[:, a:b] = mass[:, None, None] * (acc - GRAVITY)
-            rot = np.stack([s.rotation[a:b] for s in segs])
-            w = np.stack([s.angular_velocity[a:b] for s in segs])
-            dw = np.stack([s.angular_acceleration[a:b] for s in segs])
-            block = np.empty(w.shape)  # contiguous: one compiled variant
-            _moment_com(rot, inertia, w, dw, block)
-            moment[:, a:b] = block
+        mass, com, force, moment, _ = self._dynamics
         out = {"mass": mass, "com": com, "force": force, "moment_com": moment}
         for v in out.values():
             v.setflags(write=False)
         return out
+
+    @functools.cached_property
+    def _dynamics(self) -> tuple[np.ndarray, ...]:
+        """Masses, the stacked arrays of :attr:`stacked` and the whole-body centre of mass
+        ``(n, 3)`` m, all from one compiled pass over the segments
+        (:func:`_segment_dynamics`)."""
+        segs = self.segments
+        mass = np.array([s.mass_kg for s in segs], dtype=float)
+        inertia = np.ascontiguousarray(np.array([s.inertia_local for s in segs], dtype=float))
+        com, force, moment, weighted = _segment_dynamics(
+            mass, inertia, GRAVITY,
+            float_tuple(s.com for s in segs), float_tuple(s.com_acceleration for s in segs),
+            float_tuple(s.rotation for s in segs), float_tuple(s.angular_velocity for s in segs),
+            float_tuple(s.angular_acceleration for s in segs))
+        return mass, com, force, moment, weighted / mass.sum()
 
     def centre_of_mass_acceleration(self) -> np.ndarray:
         """Whole-body centre-of-mass acceleration, ``(n, 3)`` m/s²."""

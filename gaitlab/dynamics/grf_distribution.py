@@ -52,10 +52,11 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 from scipy.optimize import nnls
 
-from gaitlab.dynamics._signal import runs
-from gaitlab.dynamics.body_motion import GRAVITY, BodyMotion, cross, nan_to_zero
+from gaitlab.dynamics.body_motion import GRAVITY, BodyMotion, cross
+from gaitlab.dynamics.body_motion import nan_to_num_scalar as _nz
 from gaitlab.dynamics.contact_geometry import FootSupport, foot_supports
 from gaitlab.dynamics.newton_euler import whole_body_wrench
 from gaitlab.dynamics.support import SIDES, SupportPhases
@@ -189,25 +190,6 @@ def transfer_share(tau: np.ndarray, shape: str = "cubic", width: float = 0.4) ->
     raise ParameterError("shape", shape, "cubic, exponential or linear")
 
 
-def _event_frames(contact: np.ndarray, times: np.ndarray | None, t0: float, rate: float,
-                  ) -> tuple[dict[int, float], dict[int, float]]:
-    """Start frame -> onset and stop frame -> offset, in (fractional) frame units."""
-    starts, stops = runs(contact)
-    on, off = {}, {}
-    if times is None:
-        return on, off
-    t_on, t_off = times
-    if len(t_on) != len(starts) or len(t_off) != len(stops):
-        return on, off
-    for s, t in zip(starts, t_on, strict=True):
-        if np.isfinite(t):
-            on[int(s)] = (float(t) - t0) * rate
-    for e, t in zip(stops, t_off, strict=True):
-        if np.isfinite(t):
-            off[int(e)] = (float(t) - t0) * rate
-    return on, off
-
-
 def trailing_share(contact_r: np.ndarray, contact_l: np.ndarray, shape: str = "cubic",
                    width: float = 0.4, support: SupportPhases | None = None):
     """Per double-support run: the trailing side, the share and the run bounds.
@@ -222,55 +204,163 @@ def trailing_share(contact_r: np.ndarray, contact_l: np.ndarray, shape: str = "c
     With ``support`` (the phases the contacts come from), the double support runs from
     the leading foot's interpolated onset to the trailing foot's interpolated offset
     (:attr:`SupportPhases.onset_s`, ``offset_s``) rather than from frame boundaries.
+    One compiled pass (:func:`_share_kernel`); a non-linear ``shape`` is applied to its
+    ``tau`` by :func:`transfer_share`.
     """
-    n = len(contact_r)
-    contact = {"right": np.asarray(contact_r, bool), "left": np.asarray(contact_l, bool)}
-    events = {side: ({}, {}) for side in SIDES}
-    if support is not None and support.onset_s and support.n_frames == n and n > 1:
+    cr = np.asarray(contact_r, bool)
+    cl = np.asarray(contact_l, bool)
+    n = len(cr)
+    times = []
+    t0, rate = 0.0, 1.0
+    use = support is not None and bool(support.onset_s) and support.n_frames == n and n > 1
+    if use:
         t0, rate = float(support.time[0]), float(support.rate_hz)
-        for side in SIDES:
-            if side in support.onset_s and side in support.offset_s:
-                events[side] = _event_frames(
-                    contact[side], (support.onset_s[side], support.offset_s[side]), t0, rate)
-    ds = contact["right"] & contact["left"]
-    share = np.full(n, np.nan)
-    trail_right = np.zeros(n, dtype=bool)
-    starts, stops = runs(ds)
-    complete = (starts > 0) & (stops < n)
-    typical = float(np.median(stops[complete] - starts[complete])) if complete.any() else None
-    bounds = []
-    for s, e in zip(starts, stops, strict=True):  # double-support runs, a few per gait cycle
-        tr = None
+    for side in SIDES:
+        if use and side in support.onset_s and side in support.offset_s:
+            times += [np.asarray(support.onset_s[side], dtype=float),
+                      np.asarray(support.offset_s[side], dtype=float), True]
+        else:
+            times += [_NO_TIMES, _NO_TIMES, False]
+    linear = shape == "linear"
+    if not linear:
+        transfer_share(np.zeros(1), shape, width)  # validates the shape
+    trail_right, value, half, bs, be, btr = _share_kernel(
+        cr, cl, *times, t0, rate, linear)
+    if linear:
+        share = value
+    else:
+        share = transfer_share(value, shape, width)
+        share[half] = 0.5
+    bounds = [(int(s), int(e), None if t < 0 else SIDES[t], bool(t >= 0 and s > 0 and e < n))
+              for s, e, t in zip(bs.tolist(), be.tolist(), btr.tolist(), strict=True)]
+    return trail_right, share, bounds
+
+
+_NO_TIMES = np.zeros(0)
+
+
+@njit(cache=True, error_model="numpy")
+def _run_bounds(mask):  # pragma: no cover - compiled
+    """Starts and stops (exclusive) of the True runs of ``mask`` (as :func:`runs`)."""
+    n = mask.shape[0]
+    count = 0
+    for i in range(n):
+        if mask[i] and (i == 0 or not mask[i - 1]):
+            count += 1
+    starts = np.empty(count, dtype=np.int64)
+    stops = np.empty(count, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if mask[i] and (i == 0 or not mask[i - 1]):
+            starts[k] = i
+        if mask[i] and (i == n - 1 or not mask[i + 1]):
+            stops[k] = i + 1
+            k += 1
+    return starts, stops
+
+
+@njit(cache=True, error_model="numpy")
+def _event_at(mask, on_t, off_t, known, t0, rate):  # pragma: no cover - compiled
+    """Per frame, the onset of the contact run starting there and the offset of the run
+    stopping there (``(n + 1,)`` each), in fractional frame units (``(t - t0) rate``);
+    NaN where unknown (or when the times do not match the runs, as in
+    :func:`_event_frames`)."""
+    n = mask.shape[0]
+    on = np.full(n + 1, np.nan)
+    off = np.full(n + 1, np.nan)
+    if not known:
+        return on, off
+    starts, stops = _run_bounds(mask)
+    if on_t.shape[0] != starts.shape[0] or off_t.shape[0] != stops.shape[0]:
+        return on, off
+    for k in range(starts.shape[0]):
+        if np.isfinite(on_t[k]):
+            on[starts[k]] = (on_t[k] - t0) * rate
+        if np.isfinite(off_t[k]):
+            off[stops[k]] = (off_t[k] - t0) * rate
+    return on, off
+
+
+@njit(cache=True, error_model="numpy")
+def _share_kernel(cr, cl, on_r, off_r, known_r, on_l, off_l, known_l, t0, rate,
+                  linear):  # pragma: no cover - compiled
+    """:func:`trailing_share`'s rule on the two contact masks (see there).
+
+    Returns ``trail_right`` ``(n,)``, the share (``linear``) or ``tau`` (else; the
+    double-support time in [0, 1] before the transfer function) ``(n,)`` with NaN
+    outside double support and 0.5 on runs without a trailing foot (``half``), and the
+    runs' starts, stops and trailing side (0 right, 1 left, -1 none).
+    """
+    n = cr.shape[0]
+    ev_on = np.full((2, n + 1), np.nan)
+    ev_off = np.full((2, n + 1), np.nan)
+    ev_on[0], ev_off[0] = _event_at(cr, on_r, off_r, known_r, t0, rate)
+    ev_on[1], ev_off[1] = _event_at(cl, on_l, off_l, known_l, t0, rate)
+    ds = cr & cl
+    value = np.full(n, np.nan)
+    half = np.zeros(n, dtype=np.bool_)
+    trail_right = np.zeros(n, dtype=np.bool_)
+    starts, stops = _run_bounds(ds)
+    nr = starts.shape[0]
+    trail = np.full(nr, -1, dtype=np.int64)
+    # median duration of the runs not cut by the trial's ends (np.median's mean of the
+    # two middle values)
+    dur = np.empty(nr)
+    m = 0
+    for k in range(nr):
+        if starts[k] > 0 and stops[k] < n:
+            dur[m] = float(stops[k] - starts[k])
+            m += 1
+    has_typical = m > 0
+    typical = 0.0
+    if has_typical:
+        d = np.sort(dur[:m])
+        typical = d[m // 2] if m % 2 == 1 else (d[m // 2 - 1] + d[m // 2]) / 2.0
+    for k in range(nr):
+        s, e = starts[k], stops[k]
+        tr = -1
         if e < n:
-            leaving = [side for side in SIDES if not contact[side][e]]
-            if len(leaving) == 1:
-                tr = leaving[0]
-        if tr is None and s > 0:
-            arrived = [side for side in SIDES if not contact[side][s - 1]]
-            if len(arrived) == 1:
-                tr = "left" if arrived[0] == "right" else "right"
-        if tr is None:
-            share[s:e] = 0.5
-            trail_right[s:e] = True
-            bounds.append((int(s), int(e), None, False))
+            leave_r, leave_l = not cr[e], not cl[e]
+            if leave_r != leave_l:
+                tr = 0 if leave_r else 1
+        if tr < 0 and s > 0:
+            arr_r, arr_l = not cr[s - 1], not cl[s - 1]
+            if arr_r != arr_l:
+                tr = 1 if arr_r else 0
+        if tr < 0:
+            for i in range(s, e):
+                value[i] = 0.5
+                half[i] = True
+                trail_right[i] = True
             continue
-        ld = "left" if tr == "right" else "right"
+        trail[k] = tr
+        ld = 1 - tr
         # boundaries in frame units: the frame-boundary instants, or the interpolated ones
-        s0 = events[ld][0].get(int(s), float(s) - 0.5)
-        e0 = events[tr][1].get(int(e), float(e) - 0.5)
+        s0 = ev_on[ld, s]
+        if not np.isfinite(s0):
+            s0 = float(s) - 0.5
+        e0 = ev_off[tr, e]
+        if not np.isfinite(e0):
+            e0 = float(e) - 0.5
         if not (s - 1.5 <= s0 <= s + 0.5):
             s0 = float(s) - 0.5
         if not (e - 1.5 <= e0 <= e + 0.5):
             e0 = float(e) - 0.5
-        if typical is not None and s == 0 and e < n:
+        if has_typical and s == 0 and e < n:
             s0 = e0 - typical
-        elif typical is not None and e == n and s > 0:
+        elif has_typical and e == n and s > 0:
             e0 = s0 + typical
-        tau = (np.arange(s, e) - s0) / max(e0 - s0, 1.0)
-        share[s:e] = transfer_share(tau, shape, width)
-        trail_right[s:e] = tr == "right"
-        bounds.append((int(s), int(e), tr, bool(s > 0 and e < n)))
-    return trail_right, share, bounds
+        span = e0 - s0
+        if not span >= 1.0:
+            span = 1.0
+        for i in range(s, e):
+            tau = (float(i) - s0) / span
+            if linear:
+                value[i] = 1.0 - min(max(tau, 0.0), 1.0)
+            else:
+                value[i] = tau
+            trail_right[i] = tr == 0
+    return trail_right, value, half, starts, stops, trail
 
 
 #: The modes of :class:`SmoothTransition`.
@@ -283,39 +373,124 @@ PIVOT_ABOVE_COM_M = 0.3
 
 def _split_forces(problem: DistributionProblem, shape: str, width: float, mode: str,
                   pivot_above_com_m: float = 0.0):
-    """Smooth-transition force per foot ``{side: (n, 3)}`` summing to the total."""
-    if mode == "directed":
-        forces = _split_forces(problem, shape, width, "share")
-        return _directed_anterior_posterior(problem, forces, pivot_above_com_m)
-    f = problem.total_force
+    """Smooth-transition force per foot ``{side: (n, 3)}`` summing to the total.
+
+    The per-frame work is compiled (:func:`_split_kernel`, then
+    :func:`_directed_anterior_posterior` for ``"directed"``).
+    """
+    f = np.ascontiguousarray(problem.total_force, dtype=float)
     cr, cl = problem.contact("right"), problem.contact("left")
-    n = problem.n_frames
-    forces = {s: np.zeros((n, 3)) for s in SIDES}
-    single_r = cr & ~cl
-    single_l = cl & ~cr
-    forces["right"][single_r] = f[single_r]
-    forces["left"][single_l] = f[single_l]
     trail_right, share, bounds = trailing_share(cr, cl, shape, width, problem.support)
-    for s, e, tr, _complete in bounds:  # double-support runs
-        sl = slice(s, e)
-        if tr is None:
-            forces["right"][sl] = 0.5 * f[sl]
-            forces["left"][sl] = 0.5 * f[sl]
-            continue
-        ld = "left" if tr == "right" else "right"
-        sh = share[sl, None]
-        ftrail = f[sl] * sh
-        if mode != "share" and s > 0 and np.isfinite(f[s - 1]).all():
-            decayed = f[s - 1][None, :] * sh
-            # The trailing foot cannot push down, nor carry more than the whole weight.
-            decayed[:, 2] = np.clip(decayed[:, 2], 0.0, np.maximum(f[sl, 2], 0.0))
-            if mode == "decay":
-                ftrail = decayed
-            else:  # hybrid: anterior-posterior by decay, the rest by share
-                ftrail[:, 0] = decayed[:, 0]
-        forces[tr][sl] = ftrail
-        forces[ld][sl] = f[sl] - ftrail
+    nb = len(bounds)
+    bs = np.empty(nb, dtype=np.int64)
+    be = np.empty(nb, dtype=np.int64)
+    btr = np.empty(nb, dtype=np.int64)
+    for k, (s, e, tr, _complete) in enumerate(bounds):  # double-support runs
+        bs[k], be[k] = s, e
+        btr[k] = -1 if tr is None else SIDES.index(tr)
+    base = "share" if mode == "directed" else mode
+    right, left = _split_kernel(f, cr, cl, share, bs, be, btr, _SPLIT_MODES[base])
+    forces = {"right": right, "left": left}
+    if mode == "directed":
+        return _directed_anterior_posterior(problem, forces, pivot_above_com_m)
     return forces
+
+
+_SPLIT_MODES = {"share": 0, "decay": 1, "hybrid": 2}
+
+
+@njit(cache=True, error_model="numpy")
+def _nan_max(a, b):  # pragma: no cover - compiled
+    """``np.maximum`` of two floats (NaN when either is NaN)."""
+    if np.isnan(a) or np.isnan(b):
+        return np.nan
+    return a if a >= b else b
+
+
+@njit(cache=True, error_model="numpy")
+def _nan_min(a, b):  # pragma: no cover - compiled
+    """``np.minimum`` of two floats (NaN when either is NaN)."""
+    if np.isnan(a) or np.isnan(b):
+        return np.nan
+    return a if a <= b else b
+
+
+@njit(cache=True, error_model="numpy")
+def _split_kernel(f, cr, cl, share, bs, be, btr, mode):  # pragma: no cover - compiled
+    """The forces of :func:`_split_forces` before any ``"directed"`` turn.
+
+    Single support: the whole force ``f`` ``(n, 3)`` N on the support foot.  Double
+    support runs ``[bs, be)`` with trailing side ``btr`` (0 right, 1 left, -1 none:
+    half each): the trailing foot carries ``share f`` (mode 0, "share"), or its force
+    of the frame before the run times the share (1, "decay"; its vertical part kept in
+    [0, max(F_z, 0)]), or the decayed anterior-posterior and shared other components
+    (2, "hybrid"); the leading foot the rest.  Returns the right and left forces.
+    """
+    n = f.shape[0]
+    out = np.zeros((2, n, 3))
+    for i in range(n):
+        if cr[i] and not cl[i]:
+            for c in range(3):
+                out[0, i, c] = f[i, c]
+        elif cl[i] and not cr[i]:
+            for c in range(3):
+                out[1, i, c] = f[i, c]
+    ft = np.empty(3)
+    for k in range(bs.shape[0]):
+        s, e, tr = bs[k], be[k], btr[k]
+        if tr < 0:
+            for i in range(s, e):
+                for c in range(3):
+                    out[0, i, c] = 0.5 * f[i, c]
+                    out[1, i, c] = 0.5 * f[i, c]
+            continue
+        ld = 1 - tr
+        decay = mode != 0 and s > 0
+        if decay:
+            for c in range(3):
+                if not np.isfinite(f[s - 1, c]):
+                    decay = False
+        for i in range(s, e):
+            sh = share[i]
+            for c in range(3):
+                ft[c] = f[i, c] * sh
+            if decay:
+                dx = f[s - 1, 0] * sh
+                if mode == 1:
+                    ft[1] = f[s - 1, 1] * sh
+                    # The trailing foot cannot push down, nor carry more than the whole
+                    # weight (np.clip: the lower bound, then the upper one).
+                    dz = f[s - 1, 2] * sh
+                    ft[2] = _nan_min(_nan_max(dz, 0.0), _nan_max(f[i, 2], 0.0))
+                ft[0] = dx
+            for c in range(3):
+                out[tr, i, c] = ft[c]
+                out[ld, i, c] = f[i, c] - ft[c]
+    return out[0], out[1]
+
+
+@njit(cache=True, error_model="numpy")
+def _directed_kernel(right, left, f, g, o_r, o_l, cr, cl, floor_z,
+                     pivot):  # pragma: no cover - compiled
+    """:func:`_directed_anterior_posterior` in place on the ``right`` and ``left``
+    forces ``(n, 3)`` N (``g`` the centre of mass, ``o_r``/``o_l`` the support points, m).
+    """
+    n = f.shape[0]
+    for i in range(n):
+        if not (cr[i] and cl[i]):
+            continue
+        h = (g[i, 2] + pivot) - floor_z
+        hd = h if h > 0.1 else np.nan
+        lean_r = right[i, 2] * (g[i, 0] - o_r[i, 0]) / hd
+        lean_l = left[i, 2] * (g[i, 0] - o_l[i, 0]) / hd
+        fz_r = _nan_max(right[i, 2], 0.0)
+        fz_l = _nan_max(left[i, 2], 0.0)
+        total_z = fz_r + fz_l
+        miss = f[i, 0] - lean_r - lean_l
+        if not (np.isfinite(miss) and total_z > 0):
+            continue
+        right[i, 0] = lean_r + (fz_r / total_z) * miss
+        left[i, 0] = lean_l + (fz_l / total_z) * miss
 
 
 def _directed_anterior_posterior(problem: DistributionProblem, forces: dict[str, np.ndarray],
@@ -330,24 +505,11 @@ def _directed_anterior_posterior(problem: DistributionProblem, forces: dict[str,
     sum stays exact.  Frames where a support point is unknown keep the shared force.
     """
     cr, cl = problem.contact("right"), problem.contact("left")
-    ds = cr & cl
-    if not ds.any():
-        return forces
-    pivot = problem.reference.copy()
-    pivot[:, 2] += pivot_above_com_m
-    lean = {}
-    for s in SIDES:
-        o = problem.feet[s].point
-        with np.errstate(invalid="ignore", divide="ignore"):
-            h = pivot[:, 2] - problem.floor_z
-            lean[s] = forces[s][:, 2] * (pivot[:, 0] - o[:, 0]) / np.where(h > 0.1, h, np.nan)
-    fz = {s: np.maximum(forces[s][:, 2], 0.0) for s in SIDES}
-    total_z = fz["right"] + fz["left"]
-    miss = problem.total_force[:, 0] - lean["right"] - lean["left"]
-    ok = ds & np.isfinite(miss) & (total_z > 0)
-    for s in SIDES:
-        w = fz[s][ok] / total_z[ok]
-        forces[s][ok, 0] = lean[s][ok] + w * miss[ok]
+    if (cr & cl).any():
+        _directed_kernel(forces["right"], forces["left"], problem.total_force,
+                         problem.reference, problem.feet["right"].point,
+                         problem.feet["left"].point, cr, cl, float(problem.floor_z),
+                         float(pivot_above_com_m))
     return forces
 
 
@@ -358,51 +520,169 @@ def _balance_cops(problem: DistributionProblem, forces: dict[str, np.ndarray],
     Unknowns per frame ``x = [cx_r, cy_r, cx_l, cy_l, T_r, T_l]`` with priors at the
     support points and zero; the total moment about G is linear in ``x`` once the
     forces are known, so the weighted least-change solution is closed form:
-    ``x = x0 + W^-1 A^T (A W^-1 A^T)^-1 (b - A x0)``.
+    ``x = x0 + W^-1 A^T (A W^-1 A^T)^-1 (b - A x0)``.  Compiled per frame
+    (:func:`_balance_kernel`).  Returns side -> CoP ``(n, 3)`` m (NaN off the ground)
+    and side -> free moment ``(n, 3)`` N·m.
     """
-    n = problem.n_frames
-    g = problem.reference
-    z0 = problem.floor_z
-    a = np.zeros((n, 3, 6))
-    b = problem.total_moment.copy()
-    x0 = np.zeros((n, 6))
-    winv = np.zeros((n, 6))
-    for k, side in enumerate(SIDES):
-        fk = nan_to_zero(forces[side])
-        on = problem.contact(side)
-        # (c - G) x F with c = (cx, cy, z0): the part at cx = cy = 0 goes to b.
-        p0 = np.zeros((n, 3))
-        p0[:, 2] = z0
-        b -= np.where(on[:, None], cross(p0 - g, fk), 0.0)
-        a[:, 1, 2 * k] = -fk[:, 2]
-        a[:, 2, 2 * k] = fk[:, 1]
-        a[:, 0, 2 * k + 1] = fk[:, 2]
-        a[:, 2, 2 * k + 1] = -fk[:, 0]
-        a[:, 2, 4 + k] = 1.0
-        pt = problem.feet[side].point
-        x0[:, 2 * k: 2 * k + 2] = np.where(on[:, None], np.nan_to_num(pt[:, :2]), 0.0)
-        wc = np.where(on, sigma_cop_m**2, 0.0)
-        winv[:, 2 * k] = wc
-        winv[:, 2 * k + 1] = wc
-        winv[:, 4 + k] = np.where(on, sigma_free_nm**2, 0.0)
-    awa = np.einsum("nij,nj,nkj->nik", a, winv, a)
-    resid = b - np.einsum("nij,nj->ni", a, x0)
-    active = (winv.sum(axis=1) > 0) & np.isfinite(resid).all(axis=1)
-    awa[~active] = np.eye(3)
-    resid[~active] = 0.0
-    lam = np.linalg.solve(awa + 1e-12 * np.eye(3), resid[..., None])[..., 0]
-    x = x0 + winv * np.einsum("nij,ni->nj", a, lam)
-    cops, free = {}, {}
-    for k, side in enumerate(SIDES):
-        c = np.full((n, 3), np.nan)
-        on = problem.contact(side)
-        c[on, 0] = x[on, 2 * k]
-        c[on, 1] = x[on, 2 * k + 1]
-        c[on, 2] = z0
-        t = np.zeros((n, 3))
-        t[:, 2] = np.where(on, x[:, 4 + k], 0.0)
-        cops[side], free[side] = c, t
-    return cops, free
+    fr, fl = problem.feet["right"], problem.feet["left"]
+    cop_r, cop_l, free_r, free_l = _balance_kernel(
+        problem.total_moment, problem.reference, float(problem.floor_z),
+        forces["right"], forces["left"], fr.contact, fl.contact, fr.point, fl.point,
+        float(sigma_cop_m) ** 2, float(sigma_free_nm) ** 2)
+    return {"right": cop_r, "left": cop_l}, {"right": free_r, "left": free_l}
+
+
+@njit(cache=True, error_model="numpy")
+def _solve3(a, b, out):  # pragma: no cover - compiled
+    """``out = a^-1 b`` for a ``(3, 3)`` matrix by Gaussian elimination with partial
+    pivoting (``a`` and ``b`` are overwritten)."""
+    for c in range(3):
+        p = c
+        for r in range(c + 1, 3):
+            if abs(a[r, c]) > abs(a[p, c]):
+                p = r
+        if p != c:
+            for k in range(3):
+                a[c, k], a[p, k] = a[p, k], a[c, k]
+            b[c], b[p] = b[p], b[c]
+        for r in range(c + 1, 3):
+            m = a[r, c] / a[c, c]
+            for k in range(c, 3):
+                a[r, k] -= m * a[c, k]
+            b[r] -= m * b[c]
+    for c in range(2, -1, -1):
+        s = b[c]
+        for k in range(c + 1, 3):
+            s -= a[c, k] * out[k]
+        out[c] = s / a[c, c]
+
+
+@njit(cache=True, error_model="numpy")
+def _balance_kernel(m, g, z0, f_r, f_l, on_r, on_l, p_r, p_l, w_cop,
+                    w_free):  # pragma: no cover - compiled
+    """:func:`_balance_cops` per frame: total moment ``m`` about ``g`` ``(n, 3)``, the
+    feet's forces, contacts and support points, the prior variances of a CoP
+    coordinate (m²) and of a free moment ((N·m)²).  Returns the CoPs and free moments
+    of the right and left feet."""
+    n = m.shape[0]
+    cops = np.full((2, n, 3), np.nan)
+    free = np.zeros((2, n, 3))
+    a = np.zeros((3, 6))
+    x0 = np.zeros(6)
+    winv = np.zeros(6)
+    awa = np.zeros((3, 3))
+    resid = np.zeros(3)
+    lam = np.zeros(3)
+    b = np.zeros(3)
+    fk = np.zeros(3)
+    for t in range(n):
+        for i in range(3):
+            b[i] = m[t, i]
+        for k in range(2):
+            on = on_r[t] if k == 0 else on_l[t]
+            for i in range(3):
+                fk[i] = _nz(f_r[t, i] if k == 0 else f_l[t, i])
+            if on:
+                # (c - G) x F with c = (cx, cy, z0): the part at cx = cy = 0 goes to b.
+                r0, r1, r2 = 0.0 - g[t, 0], 0.0 - g[t, 1], z0 - g[t, 2]
+                b[0] -= r1 * fk[2] - r2 * fk[1]
+                b[1] -= r2 * fk[0] - r0 * fk[2]
+                b[2] -= r0 * fk[1] - r1 * fk[0]
+            a[1, 2 * k] = -fk[2]
+            a[2, 2 * k] = fk[1]
+            a[0, 2 * k + 1] = fk[2]
+            a[2, 2 * k + 1] = -fk[0]
+            a[2, 4 + k] = 1.0
+            if on:
+                x0[2 * k] = _nz(p_r[t, 0] if k == 0 else p_l[t, 0])
+                x0[2 * k + 1] = _nz(p_r[t, 1] if k == 0 else p_l[t, 1])
+                winv[2 * k] = w_cop
+                winv[2 * k + 1] = w_cop
+                winv[4 + k] = w_free
+            else:
+                x0[2 * k] = 0.0
+                x0[2 * k + 1] = 0.0
+                winv[2 * k] = 0.0
+                winv[2 * k + 1] = 0.0
+                winv[4 + k] = 0.0
+        finite = True
+        for i in range(3):
+            s = 0.0
+            for j in range(6):
+                s += a[i, j] * x0[j]
+            resid[i] = b[i] - s
+            if not np.isfinite(resid[i]):
+                finite = False
+        wsum = 0.0
+        for j in range(6):
+            wsum += winv[j]
+        if wsum > 0 and finite:
+            for i in range(3):
+                for k in range(3):
+                    s = 0.0
+                    for j in range(6):
+                        s += a[i, j] * winv[j] * a[k, j]
+                    awa[i, k] = s + (1e-12 if i == k else 0.0)
+            _solve3(awa, resid, lam)
+        else:
+            for i in range(3):
+                lam[i] = 0.0
+        for k in range(2):
+            on = on_r[t] if k == 0 else on_l[t]
+            if not on:
+                continue
+            for c in range(2):
+                j = 2 * k + c
+                s = 0.0
+                for i in range(3):
+                    s += a[i, j] * lam[i]
+                cops[k, t, c] = x0[j] + winv[j] * s
+            cops[k, t, 2] = z0
+            s = 0.0
+            for i in range(3):
+                s += a[i, 4 + k] * lam[i]
+            free[k, t, 2] = x0[4 + k] + winv[4 + k] * s
+    return cops[0], cops[1], free[0], free[1]
+
+
+@njit(cache=True, error_model="numpy")
+def _reaction_kernel(on, force, cop, free, centre, u, v, half, floor_z, min_force,
+                     clip):  # pragma: no cover - compiled
+    """:func:`_reaction`, then (``clip``) :func:`_clip_reaction`, on one foot: the force,
+    CoP and free moment kept on the contact frames, the CoP defined where the vertical
+    force exceeds ``min_force`` N, and a defined CoP outside the support rectangle
+    (centre, axes ``u``, ``v``, half sizes, 1e-9 m tolerance) moved to its nearest point.
+    """
+    n = on.shape[0]
+    f_out = np.zeros((n, 3))
+    c_out = np.full((n, 3), np.nan)
+    t_out = np.zeros((n, 3))
+    defined = np.zeros(n, dtype=np.bool_)
+    for t in range(n):
+        if not on[t]:
+            continue
+        for i in range(3):
+            f_out[t, i] = force[t, i]
+            c_out[t, i] = cop[t, i]
+            t_out[t, i] = free[t, i]
+        defined[t] = force[t, 2] > min_force and np.isfinite(cop[t, 0])
+        if not (clip and defined[t]):
+            continue
+        d0 = c_out[t, 0] - centre[t, 0]
+        d1 = c_out[t, 1] - centre[t, 1]
+        d2 = c_out[t, 2] - centre[t, 2]
+        # FootSupport.local's einsum, in its order: (first + third) + second
+        lu = (d0 * u[t, 0] + d2 * u[t, 2]) + d1 * u[t, 1]
+        lv = (d0 * v[t, 0] + d2 * v[t, 2]) + d1 * v[t, 1]
+        hu, hv = half[t, 0], half[t, 1]
+        if abs(lu) <= hu + 1e-9 and abs(lv) <= hv + 1e-9:
+            continue
+        lu = _nan_min(_nan_max(lu, -hu), hu)
+        lv = _nan_min(_nan_max(lv, -hv), hv)
+        for i in range(2):
+            c_out[t, i] = centre[t, i] + lu * u[t, i] + lv * v[t, i]
+        c_out[t, 2] = floor_z
+    return f_out, c_out, t_out, defined
 
 
 def _reaction(side: str, fs: FootSupport, force, cop, free) -> GroundReaction:
@@ -500,8 +780,11 @@ class SmoothTransition:
         out = {}
         for side in SIDES:
             fs = problem.feet[side]
-            gr = _reaction(side, fs, forces[side], cops[side], free[side])
-            out[side] = _clip_reaction(gr, fs, problem) if self.clip else gr
+            # _reaction, then _clip_reaction, compiled per frame
+            f, c, t, defined = _reaction_kernel(
+                fs.contact, forces[side], cops[side], free[side], fs.centre, fs.u, fs.v,
+                fs.half, float(fs.floor_z), MIN_COP_FORCE_N, bool(self.clip))
+            out[side] = GroundReaction(side, fs.segment, f, c, t, defined)
         return out
 
 
@@ -629,8 +912,9 @@ STRATEGIES = {
 #: support point standing in for each foot's centre of pressure, the height that best
 #: points the measured forces is 0.27 m above the centre of mass on subject01_walk1
 #: (0.13 m with the measured centres of pressure, the "virtual pivot point" above the
-#: centre of mass of Maus et al. 2010).  The smooth transition is also vectorised
-#: (~7 us a frame, against ~0.25 ms a double-support frame for the constrained NNLS).
+#: centre of mass of Maus et al. 2010).  The smooth transition is also compiled (well
+#: under 1 us a frame on a long capture, against ~0.25 ms a double-support frame for the
+#: constrained NNLS).
 DEFAULT_DISTRIBUTION: DistributionStrategy = SmoothTransition()
 
 
@@ -673,8 +957,10 @@ def estimate_grf(
     problem = distribution_problem(body, support)
     feet = strategy.distribute(problem)
     g = problem.reference
-    produced_f = sum(np.nan_to_num(feet[s].force) for s in SIDES)
-    produced_m = sum(feet[s].moment_about(g) for s in SIDES)
+    fr, fl = feet["right"], feet["left"]
+    unexplained_f, unexplained_m = _unexplained_kernel(
+        problem.total_force, problem.total_moment, g, fr.force, fr.cop, fr.free_moment,
+        fl.force, fl.cop, fl.free_moment)
     return GrfEstimate(
         time=body.time,
         feet=feet,
@@ -684,6 +970,34 @@ def estimate_grf(
         strategy=strategy.name,
         support=support,
         supports=problem.feet,
-        unexplained_force=problem.total_force - produced_f,
-        unexplained_moment=problem.total_moment - produced_m,
+        unexplained_force=unexplained_f,
+        unexplained_moment=unexplained_m,
     )
+
+
+@njit(cache=True, error_model="numpy")
+def _unexplained_kernel(total_f, total_m, g, f_r, c_r, t_r, f_l, c_l,
+                        t_l):  # pragma: no cover - compiled
+    """The part of the ground wrench (``total_f`` N, ``total_m`` N·m about ``g``,
+    ``(n, 3)``) that the two feet's reactions (force, CoP, free moment) do not produce:
+    ``F - (F_r + F_l)`` and ``M - (M_r + M_l)`` with each foot's moment about ``g`` as
+    :meth:`GroundReaction.moment_about` (NaNs as zero)."""
+    n = total_f.shape[0]
+    uf = np.empty((n, 3))
+    um = np.empty((n, 3))
+    mom = np.empty((2, 3))
+    r = np.empty(3)
+    f = np.empty(3)
+    for t in range(n):
+        for k in range(2):
+            for i in range(3):
+                f[i] = _nz(f_r[t, i] if k == 0 else f_l[t, i])
+                r[i] = _nz((c_r[t, i] if k == 0 else c_l[t, i]) - g[t, i])
+            tq = t_r[t] if k == 0 else t_l[t]
+            mom[k, 0] = (r[1] * f[2] - r[2] * f[1]) + _nz(tq[0])
+            mom[k, 1] = (r[2] * f[0] - r[0] * f[2]) + _nz(tq[1])
+            mom[k, 2] = (r[0] * f[1] - r[1] * f[0]) + _nz(tq[2])
+        for i in range(3):
+            uf[t, i] = total_f[t, i] - (_nz(f_r[t, i]) + _nz(f_l[t, i]))
+            um[t, i] = total_m[t, i] - (mom[0, i] + mom[1, i])
+    return uf, um

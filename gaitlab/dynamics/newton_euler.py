@@ -38,14 +38,16 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from gaitlab.dynamics.body_motion import (
     BodyMotion,
     SegmentMotion,
     cross,
-    nan_to_zero,
+    float_tuple,
     rotate_t,
 )
+from gaitlab.dynamics.body_motion import nan_to_num_scalar as _nz
 from gaitlab.dynamics.support import SupportPhases
 from gaitlab.dynamics.wrench import GroundReaction
 
@@ -160,8 +162,39 @@ def whole_body_wrench(
     """
     if point is None:
         point = body.centre_of_mass()
-    f, n = segment_wrenches(body, point)
-    return f.sum(axis=0), n.sum(axis=0)
+    st = body.stacked
+    point = np.broadcast_to(np.asarray(point, dtype=float), st["com"].shape[1:])
+    # the sums of segment_wrenches' arrays over the segments, compiled
+    return _whole_body_kernel(st["com"], st["force"], st["moment_com"], point)
+
+
+@njit(cache=True, error_model="numpy")
+def _whole_body_kernel(com, force, moment_com, point):  # pragma: no cover - compiled
+    """``sum_l f_l`` and ``sum_l n_l(P)`` ``(n, 3)`` over the segments in order (as
+    ``f.sum(axis=0)``), ``n_l(P) = moment_com_l + (G_l - P) x f_l``."""
+    ns, n = com.shape[0], com.shape[1]
+    f_out = np.zeros((n, 3))
+    m_out = np.zeros((n, 3))
+    for t in range(n):
+        for s in range(ns):
+            l0 = com[s, t, 0] - point[t, 0]
+            l1 = com[s, t, 1] - point[t, 1]
+            l2 = com[s, t, 2] - point[t, 2]
+            f0, f1, f2 = force[s, t, 0], force[s, t, 1], force[s, t, 2]
+            c0 = moment_com[s, t, 0] + (l1 * f2 - l2 * f1)
+            c1 = moment_com[s, t, 1] + (l2 * f0 - l0 * f2)
+            c2 = moment_com[s, t, 2] + (l0 * f1 - l1 * f0)
+            if s == 0:
+                f_out[t, 0], f_out[t, 1], f_out[t, 2] = f0, f1, f2
+                m_out[t, 0], m_out[t, 1], m_out[t, 2] = c0, c1, c2
+            else:
+                f_out[t, 0] += f0
+                f_out[t, 1] += f1
+                f_out[t, 2] += f2
+                m_out[t, 0] += c0
+                m_out[t, 1] += c1
+                m_out[t, 2] += c2
+    return f_out, m_out
 
 
 def angular_momentum_rate(body: BodyMotion) -> np.ndarray:
@@ -209,54 +242,6 @@ def _joint_load(body: BodyMotion, seg: SegmentMotion, force, moment_p, point) ->
     )
 
 
-def _joint_loads(body: BodyMotion, fs: np.ndarray, ns: np.ndarray, point) -> dict[str, JointLoad]:
-    """Every non-root segment's joint load from its subtree sums ``fs``, ``ns`` (about
-    ``point``), all joints together (as :func:`_joint_load` one by one)."""
-    segs = body.segments
-    kids = [i for i, s in enumerate(segs) if s.parent is not None]
-    if not kids:
-        return {}
-    force = fs[kids]
-    centre = np.stack([segs[i].joint_centre for i in kids])
-    torque = ns[kids] - cross(centre - point, force)
-    joints = {}
-    for k, i in enumerate(kids):  # joints, not frames
-        seg = segs[i]
-        jl = JointLoad(
-            name=seg.joint_name or f"{seg.parent}-{seg.name}", parent=seg.parent,
-            child=seg.name, centre=seg.joint_centre, force=force[k], torque=torque[k],
-            parent_rotation=body.segment(seg.parent).rotation, child_rotation=seg.rotation)
-        joints[jl.name] = jl
-    return joints
-
-
-def _external_by_segment(body: BodyMotion, reactions: dict[str, GroundReaction], point):
-    names = [s.name for s in body.segments]
-    ext_f = np.zeros((len(names), body.n_frames, 3))
-    ext_m = np.zeros_like(ext_f)
-    for gr in reactions.values():
-        if gr.segment not in names:
-            raise KeyError(f"ground reaction {gr.side!r} acts on unknown segment {gr.segment!r}")
-        i = names.index(gr.segment)
-        ext_f[i] += nan_to_zero(gr.force)
-        ext_m[i] += gr.moment_about(point)
-    return ext_f, ext_m
-
-
-def _subtree_sums(body: BodyMotion, f: np.ndarray, n: np.ndarray, copy: bool = True):
-    """Sum per-segment arrays over each segment's subtree (itself and its descendants);
-    ``copy=False`` sums into ``f`` and ``n`` themselves."""
-    index = {s.name: i for i, s in enumerate(body.segments)}
-    fs, ns = (f.copy(), n.copy()) if copy else (f, n)
-    for i in range(len(body.segments) - 1, 0, -1):  # children before parents
-        p = body.segments[i].parent
-        if p is None:
-            continue
-        fs[index[p]] += fs[i]
-        ns[index[p]] += ns[i]
-    return fs, ns
-
-
 def inverse_dynamics(
     body: BodyMotion,
     grf_per_foot: Mapping[str, GroundReaction] | Iterable[GroundReaction] | None = None,
@@ -273,16 +258,97 @@ def inverse_dynamics(
     """
     reactions = _as_reactions(grf_per_foot)
     point = _reference_point(body)
-    f, n = segment_wrenches(body, point)  # fresh arrays: reduced in place below
-    ext_f, ext_m = _external_by_segment(body, reactions, point)
-    f -= ext_f
-    n -= ext_m
-    del ext_f, ext_m
-    fs, ns = _subtree_sums(body, f, n, copy=False)
-    joints = _joint_loads(body, fs, ns, point)
-    root = body.segments[0]
-    residual_m = ns[0] - cross(root.joint_centre - point, fs[0])
-    return JointLoads(body.time, joints, fs[0], residual_m, root.joint_centre, reactions)
+    segs = body.segments
+    index = {sg.name: i for i, sg in enumerate(segs)}
+    for gr in reactions.values():
+        if gr.segment not in index:
+            raise KeyError(f"ground reaction {gr.side!r} acts on unknown segment {gr.segment!r}")
+    st = body.stacked
+    grs = list(reactions.values())
+    ext = np.array([index[gr.segment] for gr in grs], dtype=np.int64)
+    parent = np.array([-1 if sg.parent is None else index[sg.parent] for sg in segs],
+                      dtype=np.int64)
+    empty = (np.zeros((body.n_frames, 3)),)  # no reaction: one unused array of the type
+    fs, ns, torque = _loads_kernel(
+        st["com"], st["force"], st["moment_com"], np.ascontiguousarray(point, dtype=float),
+        parent, ext, float_tuple(gr.force for gr in grs) if grs else empty,
+        float_tuple(gr.cop for gr in grs) if grs else empty,
+        float_tuple(gr.free_moment for gr in grs) if grs else empty,
+        float_tuple(sg.joint_centre for sg in segs))
+    joints = {}
+    for i, seg in enumerate(segs):  # joints, not frames
+        if seg.parent is None:
+            continue
+        jl = JointLoad(
+            name=seg.joint_name or f"{seg.parent}-{seg.name}", parent=seg.parent,
+            child=seg.name, centre=seg.joint_centre, force=fs[i], torque=torque[i],
+            parent_rotation=segs[index[seg.parent]].rotation, child_rotation=seg.rotation)
+        joints[jl.name] = jl
+    root = segs[0]
+    return JointLoads(body.time, joints, fs[0], torque[0], root.joint_centre, reactions)
+
+
+@njit(cache=True, error_model="numpy")
+def _loads_kernel(com, force, moment_com, point, parent, ext, ext_force, ext_cop, ext_free,
+                  centres):  # pragma: no cover - compiled
+    """The subtree sums of :func:`inverse_dynamics`, per frame.
+
+    Each segment's dynamic wrench (:func:`segment_wrenches` about ``point``) less the
+    ground reactions on it (reaction ``r`` on segment ``ext[r]``: its force and its
+    moment about ``point`` as :meth:`GroundReaction.moment_about`, NaNs as zero), summed
+    over its subtree children first (``parent``: each segment's parent index, -1 for
+    the root; parents before children).  Returns the sums ``fs``, ``ns`` ``(S, n, 3)``
+    (N, N·m about ``point``) and each segment's torque about its joint centre
+    ``ns - (centre - point) x fs`` ``(S, n, 3)`` N·m (the root's: the residual moment).
+    The same operations in the same order as the vectorised numpy form.
+    """
+    nseg, n = com.shape[0], com.shape[1]
+    fs = np.empty((nseg, n, 3))
+    ns = np.empty((nseg, n, 3))
+    torque = np.empty((nseg, n, 3))
+    ef = np.zeros((nseg, 3))
+    em = np.zeros((nseg, 3))
+    for t in range(n):
+        p0, p1, p2 = point[t, 0], point[t, 1], point[t, 2]
+        for s in range(nseg):
+            for i in range(3):
+                ef[s, i] = 0.0
+                em[s, i] = 0.0
+        for r in range(ext.shape[0]):
+            s = ext[r]
+            fo, co, fr = ext_force[r], ext_cop[r], ext_free[r]
+            f0, f1, f2 = _nz(fo[t, 0]), _nz(fo[t, 1]), _nz(fo[t, 2])
+            r0, r1, r2 = _nz(co[t, 0] - p0), _nz(co[t, 1] - p1), _nz(co[t, 2] - p2)
+            ef[s, 0] += f0
+            ef[s, 1] += f1
+            ef[s, 2] += f2
+            em[s, 0] += (r1 * f2 - r2 * f1) + _nz(fr[t, 0])
+            em[s, 1] += (r2 * f0 - r0 * f2) + _nz(fr[t, 1])
+            em[s, 2] += (r0 * f1 - r1 * f0) + _nz(fr[t, 2])
+        for s in range(nseg):
+            l0, l1, l2 = com[s, t, 0] - p0, com[s, t, 1] - p1, com[s, t, 2] - p2
+            f0, f1, f2 = force[s, t, 0], force[s, t, 1], force[s, t, 2]
+            ns[s, t, 0] = (moment_com[s, t, 0] + (l1 * f2 - l2 * f1)) - em[s, 0]
+            ns[s, t, 1] = (moment_com[s, t, 1] + (l2 * f0 - l0 * f2)) - em[s, 1]
+            ns[s, t, 2] = (moment_com[s, t, 2] + (l0 * f1 - l1 * f0)) - em[s, 2]
+            fs[s, t, 0] = f0 - ef[s, 0]
+            fs[s, t, 1] = f1 - ef[s, 1]
+            fs[s, t, 2] = f2 - ef[s, 2]
+        for s in range(nseg - 1, 0, -1):  # children before parents
+            q = parent[s]
+            if q < 0:
+                continue
+            for i in range(3):
+                fs[q, t, i] += fs[s, t, i]
+                ns[q, t, i] += ns[s, t, i]
+        for s in range(nseg):
+            c = centres[s]
+            d0, d1, d2 = c[t, 0] - p0, c[t, 1] - p1, c[t, 2] - p2
+            g0, g1, g2 = fs[s, t, 0], fs[s, t, 1], fs[s, t, 2]
+            torque[s, t, 0] = ns[s, t, 0] - (d1 * g2 - d2 * g1)
+            torque[s, t, 1] = ns[s, t, 1] - (d2 * g0 - d0 * g2)
+            torque[s, t, 2] = ns[s, t, 2] - (d0 * g1 - d1 * g0)
+    return fs, ns, torque
 
 
 def _subtree_membership(body: BodyMotion) -> np.ndarray:

@@ -27,11 +27,10 @@ import numpy as np
 from numba import njit
 
 from gaitlab.dynamics._signal import (
-    derivative,
     fill_nan,
-    lowpass,
-    nanmedian_columns,
-    nanpercentile,
+    finite_median,
+    finite_percentile,
+    lowpass_and_derivative,
     runs,
 )
 from gaitlab.dynamics.body_motion import BodyMotion, FootContactPoints
@@ -197,15 +196,92 @@ class TimingError:
         return float(np.max(np.abs(self.errors_ms))) if self.errors_ms.size else float("nan")
 
 
-def _landmarks(foot: FootContactPoints, n: int, max_gap: int) -> dict[str, np.ndarray]:
-    out = {}
-    for name, p in foot.points.items():
-        p = np.asarray(p, dtype=float)
-        if p.shape != (n, 3):
-            raise ParameterError(f"feet[{foot.side}].points[{name}]", p.shape, f"({n}, 3)")
-        if np.isfinite(p).all(axis=1).any():
-            out[name] = fill_nan(p, max_gap=max_gap)
+def _stacked_landmarks(feet: Mapping[str, FootContactPoints], n: int,
+                       max_gap: int) -> tuple[list[tuple[str, str]], np.ndarray]:
+    """The landmarks of both feet seen at least once, side by side ``(n, 3 L)`` m (NaN
+    gaps of at most ``max_gap`` frames filled), and their ``(side, name)`` keys."""
+    keys, cols = [], []
+    for side in SIDES:
+        foot = feet[side]
+        for name, p in foot.points.items():
+            p = np.asarray(p, dtype=float)
+            if p.shape != (n, 3):
+                raise ParameterError(f"feet[{foot.side}].points[{name}]", p.shape, f"({n}, 3)")
+            keys.append((side, name))
+            cols.append(p)
+    if not cols:
+        return [], np.zeros((n, 0))
+    x = np.concatenate(cols, axis=1)  # a copy
+    finite = np.isfinite(x)
+    if n and finite.all():  # every landmark seen in every frame (the usual case)
+        return keys, x
+    seen = finite.reshape(n, -1, 3).all(axis=2).any(axis=0)
+    keep = np.flatnonzero(seen)
+    x = x.reshape(n, -1, 3)[:, keep].reshape(n, -1)
+    return [keys[i] for i in keep], fill_nan(x, max_gap=max_gap)
+
+
+@njit(cache=True, error_model="numpy")
+def _rest_kernel(y, q):  # pragma: no cover - compiled
+    """Per landmark of ``y`` ``(n, 3 L)`` (m), the ``q``-th percentile of its height
+    (``np.nanpercentile``), ``(L,)`` m."""
+    nl = y.shape[1] // 3
+    out = np.empty(nl)
+    for j in range(nl):
+        out[j] = finite_percentile(y[:, 3 * j + 2].copy(), q)
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def _ground_kernel(y, dy, cap, rest, h_on, measure, gv_in):  # pragma: no cover - compiled
+    """Heights, ground-relative speeds and vertical speeds of the landmarks ``cap`` of
+    ``y``/``dy`` ``(n, 3 L)`` (m, m/s), and the scales of the contact rule.
+
+    height ``(k, n)`` m above each one's resting height ``rest``; the ground velocity
+    ``(3,)`` m/s: with ``measure``, the median horizontal velocity over the samples that
+    are low (below ``h_on``) and without vertical motion (< 0.3 m/s), every landmark
+    together (zero without such a sample), else ``gv_in``; the horizontal speed relative
+    to it ``(k, n)`` and the absolute vertical speed ``(k, n)`` m/s; the 95th
+    percentiles of both over all the samples (NaN for none).  Medians and percentiles
+    are numpy's (NaNs left out), the speed numpy's ``norm``.
+    """
+    k = cap.shape[0]
+    n = y.shape[0]
+    height = np.empty((k, n))
+    vz = np.empty((k, n))
+    rel = np.empty((k, n))
+    for j in range(k):
+        c = 3 * cap[j]
+        for i in range(n):
+            height[j, i] = y[i, c + 2] - rest[j]
+            vz[j, i] = abs(dy[i, c + 2])
+    gv = np.zeros(3)
+    if measure:
+        bx = np.empty(k * n)
+        by = np.empty(k * n)
+        m = 0
+        for j in range(k):
+            c = 3 * cap[j]
+            for i in range(n):
+                if height[j, i] < h_on and vz[j, i] < 0.3:
+                    bx[m] = dy[i, c]
+                    by[m] = dy[i, c + 1]
+                    m += 1
+        if m > 0:
+            gv[0] = finite_median(bx[:m])
+            gv[1] = finite_median(by[:m])
+    else:
+        gv[0] = gv_in[0]
+        gv[1] = gv_in[1]
+    for j in range(k):
+        c = 3 * cap[j]
+        for i in range(n):
+            dx = dy[i, c] - gv[0]
+            dyy = dy[i, c + 1] - gv[1]
+            rel[j, i] = np.sqrt(dx * dx + dyy * dyy)
+    swing = finite_percentile(rel.ravel(), 95.0)
+    vz_scale = finite_percentile(vz.ravel(), 95.0)
+    return height, rel, vz, gv, swing, vz_scale
 
 
 def detect_support(
@@ -237,25 +313,20 @@ def detect_support_from_feet(
     time = np.asarray(time, dtype=float)
     n = time.shape[0]
     max_gap = int(round(p.max_fill_gap_s * rate_hz))
-    pos = {s: _landmarks(feet[s], n, max_gap) for s in SIDES}
-    if not all(pos[s] for s in SIDES):
+    keys, stacked = _stacked_landmarks(feet, n, max_gap)
+    if not all(any(k[0] == s for k in keys) for s in SIDES):
         raise ParameterError("feet", "no visible landmark", "at least one landmark per foot")
     cutoff = min(p.velocity_cutoff_hz, 0.4 * rate_hz)
     # Every landmark filtered and differentiated in one call (column by column, the same
     # values as one call per landmark).
-    keys = [(s, k) for s in SIDES for k in pos[s]]
-    both = lowpass(np.concatenate([pos[s][k] for s, k in keys], axis=1), rate_hz, cutoff)
-    dboth = derivative(both, rate_hz)
-    smooth: dict[str, dict[str, np.ndarray]] = {s: {} for s in SIDES}
-    vel: dict[str, dict[str, np.ndarray]] = {s: {} for s in SIDES}
-    for i, (s, k) in enumerate(keys):
-        smooth[s][k] = both[:, 3 * i:3 * i + 3]
-        vel[s][k] = dboth[:, 3 * i:3 * i + 3]
+    both, dboth = lowpass_and_derivative(stacked, rate_hz, cutoff)
 
     # Resting heights: a landmark's low percentile, capped by the same landmark of the
     # other foot (a foot lifted the whole trial must not call its lowest point "rest").
-    own = {s: {k: nanpercentile(v[:, 2], p.rest_percentile) for k, v in smooth[s].items()}
-           for s in SIDES}
+    own: dict[str, dict[str, float]] = {s: {} for s in SIDES}
+    for (s, k), h in zip(keys, _rest_kernel(both, float(p.rest_percentile)).tolist(),
+                         strict=True):
+        own[s][k] = h
     rest: dict[str, dict[str, float]] = {s: {} for s in SIDES}
     for s in SIDES:
         other = SIDES[1 - SIDES.index(s)]
@@ -266,37 +337,28 @@ def detect_support_from_feet(
                for s in SIDES}
     floor_z = min(rest[s][k] - feet[s].sole_offset_m for s in SIDES for k in capable[s])
 
-    height = {s: {k: smooth[s][k][:, 2] - rest[s][k] for k in capable[s]} for s in SIDES}
-    notes: list[str] = []
-    if ground_velocity is None:
-        # Stance samples: low and without vertical motion.  Their median horizontal
-        # velocity is the ground's (belt) velocity; swing passes near the floor are few.
-        hv = []
-        for s in SIDES:
-            for k in capable[s]:
-                cand = (height[s][k] < p.height_on_m) & (np.abs(vel[s][k][:, 2]) < 0.3)
-                hv.append(vel[s][k][cand, :2])
-        hv = np.concatenate(hv) if hv else np.zeros((0, 2))
-        gv = np.zeros(3)
-        if hv.shape[0]:
-            gv[:2] = nanmedian_columns(hv)
-    else:
-        gv = np.zeros(3)
+    # Heights, speeds and the ground velocity of the capable landmarks, side by side.
+    # Stance samples (low, without vertical motion) give the ground's (belt) velocity:
+    # their median horizontal velocity; swing passes near the floor are few.
+    index = {key: i for i, key in enumerate(keys)}
+    cap = np.array([index[(s, k)] for s in SIDES for k in capable[s]], dtype=np.int64)
+    cap_rest = np.array([rest[s][k] for s in SIDES for k in capable[s]], dtype=float)
+    gv_in = np.zeros(3)
+    if ground_velocity is not None:
         g = np.asarray(ground_velocity, dtype=float).ravel()
-        gv[: min(3, g.size)] = g[:3]
-        gv[2] = 0.0
-    rel_speed = {s: {k: np.linalg.norm(vel[s][k][:, :2] - gv[:2], axis=1) for k in capable[s]}
-                 for s in SIDES}
-    all_speeds = np.concatenate([v for s in SIDES for v in rel_speed[s].values()])
-    swing_speed = nanpercentile(all_speeds, 95) if all_speeds.size else 1.0
+        gv_in[: min(3, g.size)] = g[:3]
+    height, rel_speed, vz_abs, gv, swing, vz_scale = _ground_kernel(
+        both, dboth, cap, cap_rest, float(p.height_on_m), ground_velocity is None, gv_in)
+    samples = cap.shape[0] * n
+    swing_speed = float(swing) if samples else 1.0
     swing_speed = max(swing_speed, 0.5)  # a near-static trial: keep thresholds meaningful
     v_on = p.speed_on_fraction * swing_speed
     v_off = p.speed_off_fraction * swing_speed
     # Vertical speeds are smaller than horizontal ones: their own scale, so that a foot
     # still descending onto the floor (running: ~1 m/s) does not start a contact.
-    all_vz = np.concatenate([np.abs(vel[s][k][:, 2]) for s in SIDES for k in capable[s]])
-    vz_scale = nanpercentile(all_vz, 95) if all_vz.size else 1.0
+    vz_scale = float(vz_scale) if samples else 1.0
     vz_on = p.vertical_speed_on_fraction * max(vz_scale, 0.5)
+    notes: list[str] = []
     if float(np.linalg.norm(gv[:2])) > 0.2:
         notes.append(f"moving ground (treadmill belt) at {np.linalg.norm(gv[:2]):.2f} m/s")
 
@@ -306,12 +368,13 @@ def detect_support_from_feet(
     landmark_contact: dict[str, dict[str, np.ndarray]] = {}
     onset: dict[str, np.ndarray] = {}
     offset: dict[str, np.ndarray] = {}
+    row = 0
     for s in SIDES:
-        args = ({k: height[s][k] for k in capable[s]},
-                {k: rel_speed[s][k] for k in capable[s]},
-                {k: np.abs(vel[s][k][:, 2]) for k in capable[s]})
+        rows = slice(row, row + len(capable[s]))
+        row += len(capable[s])
         contact[s], landmark_contact[s], m_on, m_off = _foot_contact(
-            *args, n, p, (v_on, v_off, vz_on), min_contact, min_gap)
+            capable[s], height[rows], rel_speed[rows], vz_abs[rows], n, p,
+            (v_on, v_off, vz_on), min_contact, min_gap)
         onset[s], offset[s] = _transition_times(contact[s], m_on, m_off, time)
     return SupportPhases(
         time=time,
@@ -363,17 +426,19 @@ def _transition_times(contact, m_on, m_off, time):
     return on, off
 
 
-def _foot_contact(height, speed, vertical_speed, n, p, thresholds, min_contact, min_gap):
+def _foot_contact(names, height, speed, vertical_speed, n, p, thresholds, min_contact,
+                  min_gap):
     """One foot's contact mask, its grounded landmarks (see the module docstring) and
-    the margins of :func:`_transition_times` (``None`` without landmarks)."""
+    the margins of :func:`_transition_times` (``None`` without landmarks).
+
+    names: the foot's contact landmarks; height, speed, vertical_speed: ``(k, n)`` m and
+    m/s, one row each.
+    """
     v_on, v_off, vz_on = thresholds
-    if not height:
+    if not names:
         return np.zeros(n, dtype=bool), {}, None, None
-    names = list(height)
     c, lc, m_on, m_off = _contact_kernel(
-        np.stack([np.asarray(height[k], dtype=float) for k in names]),
-        np.stack([np.asarray(speed[k], dtype=float) for k in names]),
-        np.stack([np.asarray(vertical_speed[k], dtype=float) for k in names]),
+        height, speed, vertical_speed,
         float(p.height_on_m), float(p.height_off_m), float(v_on), float(v_off),
         float(vz_on), int(min_contact), int(min_gap))
     return c, {k: lc[i] for i, k in enumerate(names)}, m_on, m_off
