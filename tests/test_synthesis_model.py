@@ -101,6 +101,29 @@ def test_soles_are_calibrated_on_the_floor(built):
         assert lows.max() < 0.004
 
 
+def test_the_reference_reports_the_ground_reaction_its_kinematics_imply(built):
+    dof, res, ref, _ = built
+    kin = ref.report["kinematic_grf_vertical"]
+    # the source's kinematics agree with its plates (walk1: r 0.98, 0.26 N/kg); the
+    # re-planting's pelvis shifts (-1.5 cm before each heel strike) cost some of that
+    # (38 dof: r 0.84, 0.89 N/kg): the ceiling of a tracking simulation's GRF r
+    assert kin["source"]["r"] > 0.97 and kin["source"]["rmse_n_per_kg"] < 0.4
+    assert 0.7 < kin["reference"]["r"] < kin["source"]["r"]
+    if dof != 38:
+        return
+    # holding the whole-body centre of mass in the inverse kinematics keeps it
+    from gaitlab.synthesis.reference import ReferenceSettings
+
+    grf, _, floor = source_ground_reaction(res)
+    held = prepare_reference(res.angles.skeleton, res.body, res.angles.q, res.time, grf,
+                             floor, settings=ReferenceSettings(com_weight=3.0))
+    k2 = held.report["kinematic_grf_vertical"]
+    assert k2["reference"]["r"] > 0.97 and k2["reference"]["rmse_n_per_kg"] < 0.4
+    assert held.report["ik_residual_mm_max"] < 200.0
+    with pytest.raises(GaitlabError):
+        ReferenceSettings(com_weight=-1.0).validate()
+
+
 def test_another_character_scales_lengths_masses_and_inertias(built):
     _, res, _, _ = built
     skel, body = scale_character(res.angles.skeleton, res.body, 0.9, 55.0)

@@ -56,6 +56,12 @@ def test_two_cycles_of_the_same_character(same):
     # not met yet (targets 0.3 and 0.95; reached 0.40 and 0.68)
     assert 0.0 < rep.feedback_share < 0.45
     assert rep.grf_vertical_r > 0.65
+    # why the GRF cannot get much closer while tracking the reference: the vertical
+    # force its kinematics imply agrees with the plates less (r 0.84) than the
+    # source's kinematics do (0.98) -- the re-planting's pelvis shifts
+    kin = rep.reference["kinematic_grf_vertical"]
+    assert kin["source"]["r"] > 0.97
+    assert 0.7 < kin["reference"]["r"] < kin["source"]["r"]
     # the floor cannot balance all of the source's root force (its kinematics and plates
     # disagree): 8 %BW, reported, not applied
     assert 2.0 < rep.feedforward_root_residual_pct_bw < 12.0

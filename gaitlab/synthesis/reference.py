@@ -36,10 +36,17 @@ So the stance feet are *re-planted* (:func:`prepare_reference`):
 4. **inverse kinematics**: both legs (and, at a high cost, the pelvis translation) are
    solved frame by frame for those foot poses (damped Gauss-Newton on MuJoCo's Jacobians
    of the same model the simulation uses), and the corrections are low-passed so that
-   the reference stays smooth (its accelerations feed the inverse dynamics).
+   the reference stays smooth (its accelerations feed the inverse dynamics);
+   ``com_weight`` > 0 also holds the whole-body centre of mass where the source has it
+   (the pelvis then moves only as much as the legs' corrections shift the mass), so
+   that the reference's kinematics keep implying the source's ground reaction.
 
 Everything is reported (:class:`ReferenceMotion.report`): the corrections against the
-source in degrees and centimetres are a floor under any tracking error.
+source in degrees and centimetres are a floor under any tracking error, and
+``kinematic_grf_vertical`` says how well the kinematics of the reference and of the
+source agree with their ground reaction (the vertical force ``m (a_com + g)`` they
+imply against the plates', both low-passed at :data:`KINEMATIC_GRF_CUTOFF_HZ`): a
+ceiling on the contact GRF correlation of any simulation that tracks the reference.
 """
 
 from __future__ import annotations
@@ -63,6 +70,9 @@ __all__ = [
 
 SIDES = ("right", "left")
 _SEG = {"right": "foot_r", "left": "foot_l"}
+#: Low-pass cutoff (Hz) of the kinematic ground reaction check (the cutoff of the
+#: resynthesis report's GRF comparison).
+KINEMATIC_GRF_CUTOFF_HZ = 15.0
 
 
 @dataclass(frozen=True)
@@ -78,7 +88,12 @@ class ReferenceSettings:
     rad² of joint change; root_weight_vertical the same for its height); smooth_hz:
     low-pass cutoff of the corrections; fixed_footprints: one horizontal pose per stance
     (the foot cannot slide; else it keeps the measured foot's horizontal position and yaw,
-    the re-planting then only sets its height, pitch and roll).
+    the re-planting then only sets its height, pitch and roll); com_weight: rows of the
+    inverse kinematics holding the whole-body centre of mass at the source's (per m,
+    times the feet's position rows; 0: off -- the pelvis then takes up the feet's
+    corrections, which on ``subject01_walk1`` drops the vertical GRF its kinematics
+    imply from r 0.98 to 0.84 against the plates; on, 3: 0.98, but the default
+    controller does not yet walk that reference without help).
     """
 
     replant: bool = True
@@ -92,12 +107,15 @@ class ReferenceSettings:
     heel_half_width: float = 0.1
     fore_half_width: float = 0.16
     fixed_footprints: bool = False
+    com_weight: float = 0.0
 
     def validate(self) -> ReferenceSettings:
         if not (np.isfinite(self.penetration_m) and 0.0 <= self.penetration_m <= 0.02):
             raise ParameterError("penetration", self.penetration_m, "between 0 and 0.02 m")
         if not (np.isfinite(self.smooth_hz) and self.smooth_hz > 0):
             raise ParameterError("smooth_hz", self.smooth_hz, "a positive cutoff in Hz")
+        if not (np.isfinite(self.com_weight) and self.com_weight >= 0):
+            raise ParameterError("com_weight", self.com_weight, "a non-negative weight")
         if not (np.isfinite(self.root_weight) and self.root_weight > 0):
             raise ParameterError("root_weight", self.root_weight, "a positive weight")
         return self
@@ -370,10 +388,83 @@ def _swing_targets(T_st, R, o, stance, sole: _Sole, floor_z, radius, clearance, 
     return T
 
 
+def _com(ch, qpos: np.ndarray) -> np.ndarray:
+    """The whole-body centre of mass ``(n, 3)`` of MuJoCo poses ``qpos (n, nq)``."""
+    import mujoco
+
+    d = mujoco.MjData(ch.model)
+    pelvis = ch.body_id("pelvis")
+    out = np.zeros((qpos.shape[0], 3))
+    for k in range(qpos.shape[0]):
+        d.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(ch.model, d)
+        mujoco.mj_comPos(ch.model, d)
+        out[k] = d.subtree_com[pelvis]
+    return out
+
+
+def kinematic_vertical_force(ch, q: np.ndarray, time: np.ndarray) -> np.ndarray:
+    """The total vertical external force ``(n,)`` N that skeleton coordinates ``q (n,
+    ndof)`` at ``time`` need: the free joint's vertical row of MuJoCo's inverse dynamics
+    (contacts off), derivatives of a cubic spline through ``q``."""
+    import mujoco
+    from scipy.interpolate import CubicSpline
+
+    from gaitlab.synthesis.controller import _states
+
+    m = ch.model
+    qpos, qvel, qacc = _states(ch, CubicSpline(time, q, axis=0), time)
+    d = mujoco.MjData(m)
+    saved = int(m.opt.disableflags)
+    m.opt.disableflags = saved | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    z = ch.root_dof.start + 2
+    out = np.zeros(time.size)
+    try:
+        for k in range(time.size):
+            d.qpos[:], d.qvel[:], d.qacc[:] = qpos[k], qvel[k], qacc[k]
+            mujoco.mj_inverse(m, d)
+            out[k] = d.qfrc_inverse[z]
+    finally:
+        m.opt.disableflags = saved
+    return out
+
+
+def _kinematic_grf_check(ch, motions: dict[str, np.ndarray], time: np.ndarray,
+                         grf: dict[str, GroundReactionSeries], mass_kg: float) -> dict:
+    """Per motion, the correlation and RMSE (N/kg) of the vertical force its kinematics
+    need against the ground reaction's, both low-passed alike (the ends left out)."""
+    from scipy.signal import butter, filtfilt
+
+    rate = float(1.0 / np.median(np.diff(time)))
+    measured = sum(np.nan_to_num(grf[s].force[:, 2]) for s in SIDES)
+
+    def smooth(x):
+        if KINEMATIC_GRF_CUTOFF_HZ >= 0.45 * rate or x.size < 30:
+            return x
+        b, a = butter(4, KINEMATIC_GRF_CUTOFF_HZ / (0.5 * rate))
+        return filtfilt(b, a, x)
+
+    inner = slice(5, max(time.size - 5, 6))
+    y = smooth(measured)[inner]
+    out = {}
+    for name, q in motions.items():
+        x = smooth(kinematic_vertical_force(ch, q, time))[inner]
+        ok = np.isfinite(x) & np.isfinite(y)
+        r = (float(np.corrcoef(x[ok], y[ok])[0, 1])
+             if ok.sum() > 3 and np.std(x[ok]) > 0 and np.std(y[ok]) > 0 else float("nan"))
+        out[name] = {"r": round(r, 4), "rmse_n_per_kg": round(
+            float(np.sqrt(np.mean((x[ok] - y[ok]) ** 2))) / mass_kg, 4)}
+    return out
+
+
 def _ik(model_char, qpos: np.ndarray, targets: dict[str, np.ndarray], weight_stance,
         root_weight: float, root_weight_vertical: float, minor_weight: float = 3.0,
-        rot_weight: float = 0.3, iterations: int = 12) -> tuple[np.ndarray, np.ndarray]:
-    """Legs + pelvis translation meeting the feet's target poses, frame by frame."""
+        rot_weight: float = 0.3, iterations: int = 12, com_weight: float = 0.0
+        ) -> tuple[np.ndarray, np.ndarray]:
+    """Legs + pelvis translation meeting the feet's target poses, frame by frame.
+
+    com_weight > 0: rows holding the whole-body centre of mass where ``qpos`` has it,
+    ``com_weight`` times as heavy as the feet's position rows."""
     import mujoco
 
     ch = model_char
@@ -398,6 +489,9 @@ def _ik(model_char, qpos: np.ndarray, targets: dict[str, np.ndarray], weight_sta
     feet = {side: ch.body_id(_SEG[side]) for side in SIDES}
     qe = np.zeros(4)
     er = np.zeros(3)
+    pelvis = ch.body_id("pelvis")
+    jc = np.zeros((3, m.nv))
+    com = _com(ch, qpos) if com_weight > 0 else None
     for k in range(qpos.shape[0]):
         d.qpos[:] = qpos[k]
         x0 = qpos[k, qa].copy()
@@ -406,6 +500,10 @@ def _ik(model_char, qpos: np.ndarray, targets: dict[str, np.ndarray], weight_sta
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             rows_e, rows_j = [], []
+            if com is not None:
+                mujoco.mj_jacSubtreeCom(m, d, jc, pelvis)
+                rows_e.append(com_weight * (com[k] - d.subtree_com[pelvis]))
+                rows_j.append(com_weight * jc[:, va])
             for side in SIDES:
                 T = targets[side][k]
                 w = weight_stance[side][k]
@@ -524,7 +622,7 @@ def prepare_reference(
         qpos = ch.qpos_from_q(q_og)
         weight = {s: np.ones(n) for s in SIDES}
         sol, resid = _ik(ch, qpos, targets, weight, settings.root_weight,
-                         settings.root_weight_vertical)
+                         settings.root_weight_vertical, com_weight=settings.com_weight)
         corr = ch.q_from_qpos(sol) - q_og
         corr = _lowpass(corr, rate, settings.smooth_hz)
         q_ref = q_og + corr
@@ -546,6 +644,13 @@ def prepare_reference(
                      "heel and toe pivots); joint corrections "
                      f"{report['joint_correction_deg_rms']:.2f} deg RMS, pelvis "
                      f"{report['pelvis_correction_cm_rms']:.2f} cm RMS")
+    else:
+        ch = build_mujoco_model(skeleton, body, soles, floor_z)
+    # the vertical force the kinematics need against the ground reaction: what a
+    # simulation tracking the reference can reach in its GRF comparison
+    report["kinematic_grf_vertical"] = _kinematic_grf_check(
+        ch, {"reference": q_ref, "source": q_og}, np.asarray(time, float), grf_og,
+        float(body.mass_kg))
     return ReferenceMotion(time=np.asarray(time, float), rate_hz=rate, q=q_ref, q_source=q_og,
                            ground_velocity=ground_velocity, grf=grf_og, stance=stance,
                            soles=soles, floor_z=float(floor_z), report=report,
