@@ -195,6 +195,11 @@ def test_sample_data_is_the_methods_table_1(tmp_path):
             assert _sha(project.path_of(rec.stored_path)) == entry["c3d_sha256"]
         if "derived" in index:  # a sample made since the derived trials exist
             _check_derived(project, index["derived"], DERIVED)
+            # issue 7: the counter-balanced gait walks again by forward dynamics, by its
+            # own character and by character 2's body, with no root assist
+            for entry in index["derived"]:
+                if entry["method"] == "resynthesize":
+                    assert entry["result"]["assist_force_rms_pct_bw"] == 0.0, entry["name"]
             assert [t.name for t in everything if t.is_derived] == [d.name for d in DERIVED]
         arrays, info = load_truth(SAMPLE, "character2_bent")
         assert info["subject"]["mass_kg"] == 69.7
@@ -321,3 +326,47 @@ def test_cli_refuses_to_overwrite(tmp_path, capsys):
     assert main(["sample", str(busy), "--force"]) == 1  # not a project: never removed
     assert "not a gaitlab project" in capsys.readouterr().err
     assert (busy / "notes.txt").read_text() == "mine"
+
+
+def test_gait_is_counter_balanced(short):
+    """Arms, trunk and the centre of mass's surge and sway counter-balance the legs: the
+    whole-body angular momentum about the centre of mass stays in measured walking's range
+    (Herr & Popovic 2008; the real subject01_walk1 comes out at 1.8 / 1.6 / 0.9 kg·m²/s
+    RMS), and the centre of pressure stays under the foot."""
+    res, _ = short
+    checks = res.info["checks"]
+    rms = checks["angular_momentum_rms_kg_m2_s"]
+    assert rms["y"] < 2.5 and rms["x"] < 1.5 and rms["z"] < 1.5  # was 4.8 / 1.2 / 1.4
+    assert max(checks["cop_outside_sole_max_m"].values()) < 0.04  # was 0.18 m
+    tr = res.truth
+    from gaitlab.synthesis.sample_physics import anatomical
+
+    hip = np.degrees(anatomical("hip_r", tr["joint_angles_hip_r_rad"]))[:, 0]
+    shoulder = np.degrees(anatomical("shoulder_r", tr["joint_angles_shoulder_r_rad"]))[:, 0]
+    assert np.corrcoef(hip, shoulder)[0, 1] < -0.7  # the arm swings opposite to the leg
+    assert 30 < np.ptp(shoulder) < 50  # deg, physiological arm swing
+
+
+def test_angular_momentum_is_mujocos(short):
+    import mujoco
+
+    from gaitlab.synthesis.sample_physics import _qpos, build_model
+
+    res, _ = short
+    mo = res.motion
+    model = build_model(res.character)
+    d = mujoco.MjData(model)
+    t = np.linspace(0.2, 1.2, 7)
+    _, ours = mo.angular_momentum(t)
+    h = 1e-4
+    q0, _ = _qpos(model, mo, t)
+    qm, _ = _qpos(model, mo, t - h)
+    qp, _ = _qpos(model, mo, t + h)
+    a, b = np.empty(model.nv), np.empty(model.nv)
+    for i in range(t.size):
+        mujoco.mj_differentiatePos(model, a, h, qm[i], q0[i])
+        mujoco.mj_differentiatePos(model, b, h, q0[i], qp[i])
+        d.qpos[:], d.qvel[:] = q0[i], 0.5 * (a + b)
+        mujoco.mj_forward(model, d)
+        mujoco.mj_subtreeVel(model, d)
+        assert np.allclose(ours[i], d.subtree_angmom[1], atol=1e-4)

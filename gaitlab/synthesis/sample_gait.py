@@ -22,7 +22,12 @@ inverse dynamics see no impulses):
    knees allow (at least ``knee_min`` of flexion).  The pelvis is placed under it by a
    fixed-point iteration on the limbs' offset (Fourier series, 30 harmonics); it takes up
    :data:`OFFSET_SHARE` of that offset's oscillation, so the ground reaction is the
-   design's, smoothed.  Pelvis tilt, obliquity and rotation are small Fourier terms.
+   design's, smoothed.  Then the surge and sway are corrected (:data:`COP_ITERATIONS`
+   Newton steps, :data:`COP_HARMONICS` harmonics) so that the centre of pressure the
+   motion needs -- the inverted pendulum's, with the whole body's angular momentum about
+   its centre of mass, ``p = c - (c_z F_h -/+ dL/dt) / F_z`` -- runs along the contact
+   model's path, heel to toe under each foot (:meth:`GaitMotion.contact_cop`), as in
+   measured walking.  Pelvis tilt, obliquity and rotation are small Fourier terms.
 3. **Stance feet.**  A rigid sole rolls about its heel line (heel rocker), lies flat, then
    rolls about its toe line (toe rocker); the line it rolls about stays fixed on the
    floor, so a stance foot neither slides nor penetrates.  Each rocker's pitch is a
@@ -38,13 +43,18 @@ inverse dynamics see no impulses):
    floor than the clearance; the ankle's lateral position is a septic between the lanes;
    the foot's pitch is the normative one joined to the stance rolls at both ends.
 5. **Legs** by analytic inverse kinematics (hip centre, ankle centre, knee in the plane of
-   the foot's direction); **trunk, head and arms** by Fourier terms: trunk lean and
-   counter-rotation, arm swing opposite to the legs, elbows swinging.
+   the foot's direction); **trunk, head and arms** by Fourier terms: trunk lean, its
+   pitch at twice the stride frequency (:data:`TRUNK_PITCH`) and counter-rotation
+   against the pelvis, arm swing opposite to the legs, elbows swinging -- the
+   counter-balance that keeps the whole-body angular momentum about the centre of mass
+   in the range of measured walking (Herr & Popovic 2008, *J Exp Biol* 211:467;
+   :meth:`GaitMotion.angular_momentum`).  The erect style's timing: stance 60 % of the
+   cycle at 1.35 m/s (Kirtley, Whittle & Jefferson 1985: 64.2 - 3.5 v %), heel rise at
+   38 % (terminal stance, Perry & Burnfield 2010), the foot pitched 58 deg at toe off,
+   close to the normative leg's, so the swing need not catch up as much.
 
-Known limit: a rigid foot pivoting on its toe lets the ankle leave the floor slower than
-the normative leg moves it, so the swing catches up just after toe off; that burst of
-angular momentum moves the other foot's centre of pressure beyond its toe line for a
-few tens of milliseconds and gives free moments of tens of N·m.  The dynamics stay
+Known limit: the foot is one rigid segment pivoting on its toe tip (no toe joint), so
+its metatarsal heads rise earlier in push-off than a real forefoot's.  The dynamics stay
 exactly consistent with the motion (see :mod:`gaitlab.synthesis.sample_physics`).
 
 Joint rotations are segment-to-parent rotation matrices; the pelvis is
@@ -115,6 +125,18 @@ OFFSET_HARMONICS = 30
 OFFSET_ITERATIONS = 5
 #: Share of the offset's oscillation the pelvis takes up (its mean is taken up in full).
 OFFSET_SHARE = 0.75
+#: The trunk's pitch oscillation (twice the stride frequency): amplitude (deg) and phase
+#: of its most forward lean (cycles).
+TRUNK_PITCH = (2.0, 0.42)
+#: Where the contact model's centre of pressure runs along the foot (:meth:`prior_cop`),
+#: as fractions of the heel-to-toe distance: from this far in front of the heel line at
+#: heel strike to this far towards the toe line at toe off.
+COP_PATH = (0.0, 1.0)
+#: Further iterations in which the centre of mass's surge and sway are corrected so that
+#: the centre of pressure follows the contact model's path (see :func:`build_gait`).
+COP_ITERATIONS = 4
+#: Harmonics of that correction (the higher ones are left out: a smooth ground reaction).
+COP_HARMONICS = 12
 
 #: The joints whose rotations the motion gives (child segment in brackets).
 JOINTS = (
@@ -347,10 +369,10 @@ class GaitStyle:
 
 
 ERECT = GaitStyle(
-    name="erect", duty=0.62, foot_flat=0.08, heel_off=0.28, heel_strike_rate=-350.0,
-    toe_off_pitch=-50.0, toe_off_rate=-500.0, hip_offset=0.0, knee_offset=0.0,
+    name="erect", duty=0.60, foot_flat=0.08, heel_off=0.38, heel_strike_rate=-350.0,
+    toe_off_pitch=-58.0, toe_off_rate=-500.0, hip_offset=0.0, knee_offset=0.0,
     ankle_offset=0.0, pelvis_tilt=10.0, tilt_amplitude=1.5, obliquity=4.0, rotation=4.0,
-    trunk_lean=3.0, trunk_counter=-1.6, arm_swing=16.0, arm_flexion=4.0, arm_abduction=7.0,
+    trunk_lean=3.0, trunk_counter=-2.0, arm_swing=20.0, arm_flexion=4.0, arm_abduction=7.0,
     elbow_flexion=20.0, elbow_swing=10.0, surge=0.012, surge_phase=0.02, bob=0.017,
     bob_phase=0.27, sway=0.022,
     toe_out=6.0, step_width=0.06, clearance=0.012, knee_min=8.0, froude_speed=0.44,
@@ -506,6 +528,12 @@ class GaitMotion:
         self.footprint_x0: dict[str, float] = {}
         self.z_mean = 0.0
         self.offset_coef = np.zeros((3, 2 * OFFSET_HARMONICS + 1))
+        # the centre of mass's periodic forward and lateral motion (Fourier series):
+        # the style's surge and sway, corrected by build_gait
+        ph = np.arange(720) / 720.0
+        self.com_coef = _fourier_fit(np.stack([
+            self.amp["surge"] * np.sin(4.0 * np.pi * (ph - st.surge_phase)),
+            -self.amp["sway"] * np.sin(2.0 * np.pi * (ph - 0.03))], -1))
         self.swing_fix: dict[str, dict[str, np.ndarray]] = {}
         self.notes: list[str] = []
 
@@ -563,17 +591,18 @@ class GaitMotion:
 
     def com_design(self, t) -> np.ndarray:
         """The designed whole-body centre of mass ``(n, 3)`` m: forward at the mean speed
-        plus the surge (twice the stride frequency: braking after heel strike, push-off
-        before the next), sway towards the stance foot (the stride frequency), and the
-        bob (twice the stride frequency, highest at mid-stance) about the highest mean
-        height the stance legs allow."""
+        plus the surge, sideways the sway (periodic Fourier series, :attr:`com_coef`:
+        first the style's sinusoids -- surge at twice the stride frequency, braking after
+        heel strike, push-off before the next; sway towards the stance foot -- then
+        corrected by :func:`build_gait` so that the centre of pressure the motion needs
+        runs along the contact model's path), and the bob (twice the stride frequency,
+        highest at mid-stance) about the highest mean height the stance legs allow."""
         t = np.asarray(t, dtype=float)
         ph = self.phase(t)
         st = self.params.style
         a = self.amp
-        x = self.params.x_start_m + self.v * t + a["surge"] * np.sin(
-            4.0 * np.pi * (ph - st.surge_phase))
-        y = -a["sway"] * np.sin(2.0 * np.pi * (ph - 0.03))
+        x = self.params.x_start_m + self.v * t + fourier_eval(self.com_coef[0], ph)
+        y = fourier_eval(self.com_coef[1], ph)
         z = self.z_mean + a["bob"] * np.cos(4.0 * np.pi * (ph - st.bob_phase))
         return np.stack([x, y, z], -1)
 
@@ -832,7 +861,7 @@ class GaitMotion:
             rot[f"foot_{s}"], org[f"foot_{s}"] = rf, ankle
         # trunk: lean in the lab, counter-rotating, kept upright sideways
         tilt, obl, prot = self.pelvis_angles(t)
-        lean = a["trunk_lean"] + _deg(1.0) * np.cos(4.0 * np.pi * (ph - 0.1))
+        lean = a["trunk_lean"] + _deg(TRUNK_PITCH[0]) * np.cos(4.0 * np.pi * (ph - TRUNK_PITCH[1]))
         r_lumbar = rot_y(lean - tilt) @ rot_x(-0.8 * obl) @ rot_z(st.trunk_counter * prot)
         rot["trunk"] = rp @ r_lumbar
         org["trunk"] = po + rp @ seg["trunk"].offset
@@ -855,6 +884,39 @@ class GaitMotion:
             parent = seg[child].parent
             joint[name] = np.swapaxes(rot[parent], -1, -2) @ rot[child]
         return Pose(time=t, rotation=rot, origin=org, joint=joint)
+
+    def angular_momentum(self, t, h: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+        """(whole-body centre of mass ``(n, 3)`` m, angular momentum about it ``(n, 3)``
+        kg·m²/s) at ``t``: every segment's ``m (r - c) x (v - v_c) + I w`` (velocities by
+        central differences over ``h`` s; inertias as the physics uses them, the
+        diagonal in the segment's axes)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        poses = [self.pose(t + k * h) for k in (-1, 0, 1)]
+        segs = self.character.segments
+        mass = np.array([sg.mass_kg for sg in segs])
+        pts = [np.stack([p.point(sg.name, sg.com) for sg in segs]) for p in poses]
+        com = np.einsum("s,sni->ni", mass, pts[1]) / mass.sum()
+        vel = (pts[2] - pts[0]) / (2.0 * h)
+        v_c = np.einsum("s,sni->ni", mass, vel) / mass.sum()
+        out = np.einsum("s,sni->ni", mass, np.cross(pts[1] - com, vel - v_c))
+        for sg in segs:
+            r0, r, r1 = (p.rotation[sg.name] for p in poses)
+            w = (r1 - r0) / (2.0 * h) @ np.swapaxes(r, -1, -2)
+            omega = 0.5 * np.stack([w[:, 2, 1] - w[:, 1, 2], w[:, 0, 2] - w[:, 2, 0],
+                                    w[:, 1, 0] - w[:, 0, 1]], -1)
+            inertia = np.diag(np.asarray(sg.inertia, dtype=float))
+            local = np.einsum("nji,nj->ni", r, omega) * inertia
+            out += np.einsum("nij,nj->ni", r, local)
+        return com, out
+
+    def contact_cop(self, t) -> np.ndarray:
+        """The contact model's whole-body centre of pressure ``(n, 2)`` m (x, y): the feet's
+        :meth:`prior_cop` weighted by their :meth:`load_share`."""
+        out = 0.0
+        for s in "rl":
+            w = self.load_share(s, t)
+            out = out + w[:, None] * np.nan_to_num(self.prior_cop(s, t)[:, :2])
+        return out
 
     def markers(self, pose: Pose) -> np.ndarray:
         """Virtual markers ``(n, n_markers, 3)`` m in :data:`MARKER_LABELS` order."""
@@ -904,7 +966,8 @@ class GaitMotion:
         f = self.foot
         x = np.clip(u / st.duty, 0.0, 1.0)
         g = x + 0.5 * np.sin(2.0 * np.pi * x) / (2.0 * np.pi)
-        lx = f.heel_x + (f.toe_x - f.heel_x) * g
+        lo, hi = COP_PATH
+        lx = f.heel_x + (f.toe_x - f.heel_x) * (lo + (hi - lo) * g)
         local = np.stack([lx, np.zeros_like(lx), np.full_like(lx, f.sole_z)], -1)
         p = self.footprint(side, k) + local @ rot_z(self.yaw[side]).T
         p[..., 2] = 0.0
@@ -954,7 +1017,8 @@ def build_gait(character: Character, params: GaitParameters) -> GaitMotion:
     ph = np.arange(m) / m
     t = (ph - params.start_phase) * mo.T
     masses = np.array([seg.mass_kg for seg in character.segments])
-    for _ in range(OFFSET_ITERATIONS):
+    cop_error = np.inf
+    for it in range(OFFSET_ITERATIONS + COP_ITERATIONS):
         notes = list(mo.notes)
         _place_feet_pelvis_swing(mo)
         pose = mo.pose(t)
@@ -965,10 +1029,64 @@ def build_gait(character: Character, params: GaitParameters) -> GaitMotion:
         change = float(np.max(np.abs(coef - mo.offset_coef)))
         mo.offset_coef = coef
         mo.notes = notes
+        if it >= OFFSET_ITERATIONS - 2:
+            # the centre of mass's surge and sway moved so that the centre of pressure
+            # the motion needs (the inverted pendulum with the body's angular momentum)
+            # runs along the contact model's path
+            cop_error = _correct_com(mo, t)
     _place_feet_pelvis_swing(mo)
     mo.notes.append(f"pelvis: placed so the centre of mass follows its design; last "
-                    f"offset change {change * 1000:.3f} mm")
+                    f"offset change {change * 1000:.3f} mm; centre of pressure "
+                    f"{cop_error * 1000:.1f} mm RMS off the contact model's path")
     return mo
+
+
+def _correct_com(mo: GaitMotion, t: np.ndarray) -> float:
+    """Correct ``mo.com_coef`` (forward and lateral) so that the centre of pressure the
+    motion needs -- ``p = c - (c_z F_h -/+ dL/dt) / F_z`` with ``F = M (c'' + g)`` and the
+    angular momentum ``L`` about the centre of mass ``c`` -- follows the contact model's
+    (:meth:`GaitMotion.contact_cop`); one Newton step of the periodic linear problem
+    ``dx - w dx'' = error`` (``w = c_z / (g + c_z'')``), the harmonics of
+    :data:`OFFSET_HARMONICS`.  Returns the RMS error (m) before the step."""
+    from gaitlab.gravity import GRAVITY_M_S2
+
+    m = t.size
+    com, ang = mo.angular_momentum(t)
+    n = OFFSET_HARMONICS
+    k = np.arange(1, n + 1)
+    omega = 2.0 * np.pi * k / mo.T
+    ph = np.arange(m) / m
+    arg = 2.0 * np.pi * np.multiply.outer(ph, k)
+    basis = np.concatenate([np.cos(arg), np.sin(arg)], 1)  # (m, 2n)
+    w2 = np.concatenate([omega, omega]) ** 2
+
+    def periodic(v):  # Fourier coefficients (2n+1,) of one channel over the cycle
+        c = np.fft.rfft(v) / m
+        return np.concatenate([[c[0].real], 2.0 * c[1:n + 1].real, -2.0 * c[1:n + 1].imag])
+
+    def deriv(v, order):  # order-th time derivative of a periodic channel
+        c = periodic(v)
+        a, b = c[1:n + 1], c[n + 1:]
+        for _ in range(order):
+            a, b = omega * b, -omega * a
+        return np.cos(arg) @ a + np.sin(arg) @ b
+
+    trend = com[:, 0] - mo.v * t
+    acc = np.stack([deriv(trend, 2), deriv(com[:, 1], 2), deriv(com[:, 2], 2)], -1)
+    fz = acc[:, 2] + GRAVITY_M_S2  # per kg
+    ldot = np.stack([deriv(ang[:, 0], 1), deriv(ang[:, 1], 1)], -1) / sum(
+        sg.mass_kg for sg in mo.character.segments)
+    p = np.stack([com[:, 0] - (com[:, 2] * acc[:, 0] + ldot[:, 1]) / fz,
+                  com[:, 1] - (com[:, 2] * acc[:, 1] - ldot[:, 0]) / fz], -1)
+    err = mo.contact_cop(t) - p
+    err -= err.mean(0)
+    wz = com[:, 2] / fz
+    a = basis + wz[:, None] * basis * w2  # d - w d'' for each basis function
+    keep = np.concatenate([k <= COP_HARMONICS, k <= COP_HARMONICS])
+    for ch in range(2):
+        sol = np.linalg.lstsq(a[:, keep], err[:, ch], rcond=None)[0]
+        mo.com_coef[ch, 1:][keep] += sol
+    return float(np.sqrt(np.mean(np.sum(err**2, 1))))
 
 
 def _offset(mo: GaitMotion, t) -> np.ndarray:

@@ -89,7 +89,7 @@ __all__ = [
     "write_npz",
 ]
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 MARKER_RATE_HZ = 100
 ANALOG_RATE_HZ = 1000
 N_PLATES = 4
@@ -235,6 +235,15 @@ def _sole_checks(motion: GaitMotion, t: np.ndarray) -> dict[str, float]:
     return {"stance_slide_m": slide, "sole_penetration_m": max(depth, 0.0)}
 
 
+def _angular_momentum_rms(motion: GaitMotion) -> dict[str, float]:
+    """RMS over one gait cycle of the whole-body angular momentum about the centre of mass
+    (kg·m²/s) about the lab's x (roll), y (pitch) and z (yaw) axes."""
+    t = np.arange(400) / 400.0 * motion.T
+    _, ang = motion.angular_momentum(t)
+    rms = np.sqrt(np.mean(ang**2, axis=0))
+    return {axis: round(float(v), 4) for axis, v in zip("xyz", rms, strict=True)}
+
+
 def generate_trial(trial: SampleTrial, folder: str | Path, *,
                    cycles: float | None = None) -> TrialResult:
     """Make ``trial``: its motion, physics, C3D file (``folder/<name>.c3d``) and truth.
@@ -352,6 +361,7 @@ def generate_trial(trial: SampleTrial, folder: str | Path, *,
             "peak_vertical_grf_bw": float(np.max([dyn.foot_force[f][:, 2].max()
                                                   for f in ("right", "left")]) / weight),
             **_sole_checks(motion, t_analog),
+            "angular_momentum_rms_kg_m2_s": _angular_momentum_rms(motion),
         },
         "notes": list(motion.notes),
     }
@@ -407,6 +417,11 @@ def _readme(results: list[TrialResult]) -> str:
         f"{r.info['gait']['speed_m_s']:.2f} | {r.info['gait']['period_s']:.3f} | "
         f"{r.info['frames']} | {len(r.plates)} |" for r in results)
     chars = "\n".join(f"| {n} | {g} | {m} | {h} |" for n, (g, m, h) in CHARACTERS.items())
+    moments = "\n".join(
+        f"| {r.trial.name} | " + " | ".join(
+            f"{r.info['checks']['angular_momentum_rms_kg_m2_s'][a]:.2f}" for a in "xyz")
+        + f" | {100 * max(r.info['checks']['cop_outside_sole_max_m'].values()):.1f} |"
+        for r in results)
     return f"""# gaitlab sample project (SYNTHETIC data)
 
 Everything here is **made by gaitlab** (`gaitlab sample` regenerates it bit for bit);
@@ -435,11 +450,23 @@ wrench, the centre of mass and its acceleration, the pelvis pose, every joint's 
 force and moment (parent on child, about the joint centre) and angles.  `truth/<trial>.json`
 says how the trial was made (character model, gait parameters, plates, events, checks).
 
-Known limit: a rigid foot rolling on its toe lets the ankle leave the floor slower than
-the normative leg moves it, so the swing catches up just after toe off; the other foot's
-centre of pressure then runs a few centimetres past its toe line for some tens of
-milliseconds (see `checks` in each `truth/<trial>.json`), and ankle moments peak above
-measured values.  The data stay exactly consistent with the motion.
+The gait is counter-balanced: arms swing opposite the legs, the thorax counter-rotates
+against the pelvis and pitches a little at twice the stride frequency, and the centre of
+mass's surge and sway are those that put the centre of pressure the motion needs on the
+contact model's path along each foot (heel to toe).  The whole-body angular momentum
+about the centre of mass stays in the range of measured walking (RMS over a cycle about
+the lab's x / y / z axes, kg·m²/s), and the centre of pressure under the foot, within a
+few centimetres of the sole's outline (the farthest it strays outside, cm):
+
+| trial | roll (x) | pitch (y) | yaw (z) | COP outside the sole (cm) |
+|---|---|---|---|---|
+{moments}
+
+Known limit: the foot is one rigid segment rolling about its heel line and its toe tip
+(no toe joint), so its metatarsal heads leave the floor earlier than a real forefoot's,
+and a kinematic contact detector finds toe off early; ankle moments peak above measured
+values.  The data stay exactly consistent with the motion (see `checks` in each
+`truth/<trial>.json`).
 """
 
 
