@@ -6,6 +6,12 @@ the ground-reaction file), model, kinematics, support phases, ground reactions e
 from the kinematics, inverse dynamics (estimated and measured reactions), written files.
 The PNG plots are left out by default (drawing is not capture-to-torques).
 
+:func:`calibrate_subject` calibrates the subject once on its static trial
+(:func:`gaitlab.analysis.calibration.calibrate`, as a lab analysing many trials of one
+subject does); ``analyze_file(..., calibration=cal, outputs="motion")`` then analyses a
+trial with it and writes only what OpenSim's IK and ID tools write (joint_angles.mot,
+inverse_dynamics*.sto).
+
 Run as a script it analyses one capture in this (fresh) process and prints one JSON line
 with its timings and this process's peak resident memory; bench_long_capture.py runs it
 as a child process to measure the memory of the analysis alone.
@@ -29,24 +35,35 @@ def settings_for(**kwargs):
     return AnalysisSettings(**{k: v for k, v in kwargs.items() if k in known and v is not None})
 
 
+def calibrate_subject(static, trial=None, dof=38):
+    """The subject calibrated on the static trial ``static`` (path), for trials with the
+    labels of ``trial`` (a path; None: the static trial's own labels)."""
+    from gaitlab.analysis.calibration import calibrate
+    from gaitlab.io import read_capture
+
+    labels = read_capture(trial).markers.labels if trial is not None else ()
+    return calibrate(static, settings_for(dof=dof), trial_labels=labels)
+
+
 def analyze_file(path: str | Path, *, static=None, grf=None, external_loads=None,
-                 mass_kg=None, out_dir=None, dof=38, plots=False):
-    """Analyse ``path`` end to end; returns ``(AnalysisResult, seconds)`` (wall-clock)."""
+                 mass_kg=None, out_dir=None, dof=38, plots=False, **more):
+    """Analyse ``path`` end to end; returns ``(AnalysisResult, seconds)`` (wall-clock).
+    ``more``: further :class:`AnalysisSettings` (``calibration``, ``outputs``...)."""
     result, wall, _ = analyze_file_timed(path, static=static, grf=grf,
                                          external_loads=external_loads, mass_kg=mass_kg,
-                                         out_dir=out_dir, dof=dof, plots=plots)
+                                         out_dir=out_dir, dof=dof, plots=plots, **more)
     return result, wall
 
 
 def analyze_file_timed(path: str | Path, *, static=None, grf=None, external_loads=None,
-                       mass_kg=None, out_dir=None, dof=38, plots=False):
+                       mass_kg=None, out_dir=None, dof=38, plots=False, **more):
     """As :func:`analyze_file`; returns ``(AnalysisResult, wall seconds, CPU seconds)``
     (this process's CPU time, ``time.process_time``)."""
     from gaitlab.analysis.analyze import analyze
     from gaitlab.jobs import run_job
 
     settings = settings_for(static=static, grf=grf, external_loads=external_loads,
-                            mass_kg=mass_kg, out_dir=out_dir, dof=dof, plots=plots)
+                            mass_kg=mass_kg, out_dir=out_dir, dof=dof, plots=plots, **more)
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         result = run_job(analyze(Path(path), settings))

@@ -15,10 +15,19 @@ Same trial and frames: OpenSim's example subject01_walk1 (treadmill, 72.6 kg), 0
    Newton-Euler joint loads and their generalized forces -- the harder problem, with no
    force plate.
 2. End to end.  OpenSim: ``InverseKinematicsTool.run()`` + ``InverseDynamicsTool.run()``
-   on the frames (the scaled model given).  gaitlab: the ``gaitlab analyze`` job on a TRC
-   holding those frames: reading the TRC, the static trial and the GRF file, calibration,
-   kinematics, support, estimated and measured-GRF inverse dynamics, the written files
-   (PNG plots left out).
+   on the frames (the scaled model given: its calibration, the Scale tool, is not
+   timed).  gaitlab, the same work: the subject calibrated once beforehand on the static
+   trial (``gaitlab.analysis.calibration.calibrate``, untimed, the counterpart of the
+   scaled model), then the analysis job on a TRC holding those frames with that
+   calibration and ``outputs="motion"``: reading the TRC, the GRF file and the
+   ExternalLoads XML, lab axes, gaps and filtering, articular centres, joint angles of
+   the one requested structure (38 dofs), segment derivatives and their filters,
+   support, estimated-GRF and measured-GRF inverse dynamics, and writing the files
+   OpenSim's tools write (joint_angles.mot, inverse_dynamics.sto and
+   inverse_dynamics_measured.sto).  Printed beside it, as a second line: the full
+   ``gaitlab analyze`` job (the static trial read and calibrated, the 26-dof structure
+   for comparison, the report's checks, model.json, summary.json, support.csv and
+   grf_estimated.*; PNG plots left out).
 
 Times are process CPU time, best of N runs (wall-clock in brackets).
 """
@@ -37,7 +46,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 from _opensim_env import opensim_or_report, opensim_version, run_opensim  # noqa: E402
-from _pipeline import analyze_file, has_torques  # noqa: E402
+from _pipeline import analyze_file, calibrate_subject, has_torques  # noqa: E402
 
 TARGET_ID = 100.0
 TARGET_E2E = 50.0
@@ -117,6 +126,19 @@ def main() -> int:
         tmp = Path(tmp)
         window_trc = tmp / "subject01_walk1_window.trc"
         nw = C.crop_trc(C.WALK_TRC, window_trc, *C.WINDOW)
+        # The calibrated path: the subject calibrated once (untimed), only OpenSim's files.
+        cal = calibrate_subject(C.STATIC_TRC, window_trc)
+        fast = {**{k: v for k, v in common.items() if k != "static"}, "calibration": cal,
+                "outputs": "motion"}
+        res_c, _ = analyze_file(window_trc, out_dir=tmp / "out_c", **fast)
+        torques_c = has_torques(res_c)
+        files_c = sorted(res_c.files)
+        g_cal = C.best_of(lambda: analyze_file(window_trc, out_dir=tmp / "out_c", **fast),
+                          runs=20, min_time_s=2.0)
+        stages_c = getattr(res_c, "timings_s", {})
+        g_cal_full = C.best_of(lambda: analyze_file(C.WALK_TRC, out_dir=tmp / "out_cf",
+                                                    **fast), runs=5)
+        # The full analyze job, as `gaitlab analyze` runs it.
         res_w, _ = analyze_file(window_trc, out_dir=tmp / "out_w", **common)
         torques = has_torques(res_w)
         g_e2e = C.best_of(lambda: analyze_file(window_trc, out_dir=tmp / "out_w", **common),
@@ -133,9 +155,21 @@ def main() -> int:
           f"[{C.us(g_id.wall_s / n)}]")
     print(f"    whole trial ({nf} frames): {C.us(g_id_full.cpu_s / nf)}/frame; long trial "
           f"({nl} frames): {g_id_long.cpu_s:.2f} s = {C.us(g_id_long.cpu_s / nl)}/frame")
-    print(f"  end to end, gaitlab analyze of a {nw}-frame TRC (read TRC + static + GRF ... "
-          f"torques, files written): {C.ms(g_e2e.cpu_s)} = {C.us(g_e2e.cpu_s / nw)}/frame "
-          f"[{C.us(g_e2e.wall_s / nw)}]" + ("" if torques else "  (NO torques computed?)"))
+    print(f"  end to end, subject calibrated beforehand, analysis of a {nw}-frame TRC (read "
+          f"TRC + GRF + XML, 38-dof joint angles, derivatives, support, estimated- and "
+          f"measured-GRF ID, {' + '.join(files_c)} written): {C.ms(g_cal.cpu_s)} = "
+          f"{C.us(g_cal.cpu_s / nw)}/frame [{C.us(g_cal.wall_s / nw)}]"
+          + ("" if torques_c else "  (NO torques computed?)"))
+    if stages_c:
+        print("    its stages (timings_s, wall): " + ", ".join(
+            f"{k} {C.ms(v)}" for k, v in stages_c.items()))
+    print(f"    whole trial ({nf} frames): {C.ms(g_cal_full.cpu_s)} = "
+          f"{C.us(g_cal_full.cpu_s / nf)}/frame")
+    print(f"  full gaitlab analyze job of the {nw}-frame TRC (also reads and calibrates the "
+          f"static trial, the 26-dof comparison, report checks, model.json, summary.json, "
+          f"support.csv, grf_estimated.*): {C.ms(g_e2e.cpu_s)} = "
+          f"{C.us(g_e2e.cpu_s / nw)}/frame [{C.us(g_e2e.wall_s / nw)}]"
+          + ("" if torques else "  (NO torques computed?)"))
     if stages:
         print("    its stages (timings_s, wall): " + ", ".join(
             f"{k} {C.ms(v)}" for k, v in stages.items()))
@@ -143,8 +177,10 @@ def main() -> int:
           f"{C.us(g_e2e_full.cpu_s / nf)}/frame")
     result: dict = {"frames": n, "gaitlab_id_cpu_s": g_id.cpu_s,
                     "gaitlab_id_long_per_frame_cpu_s": g_id_long.cpu_s / nl,
-                    "gaitlab_e2e_cpu_s": g_e2e.cpu_s, "gaitlab_e2e_frames": nw,
-                    "gaitlab_e2e_full_cpu_s": g_e2e_full.cpu_s}
+                    "gaitlab_e2e_cpu_s": g_cal.cpu_s, "gaitlab_e2e_frames": nw,
+                    "gaitlab_e2e_full_cpu_s": g_cal_full.cpu_s,
+                    "gaitlab_analyze_job_cpu_s": g_e2e.cpu_s,
+                    "gaitlab_analyze_job_full_cpu_s": g_e2e_full.cpu_s}
     py, how = opensim_or_report(args.no_opensim, result)
     if py is None:
         return 0
@@ -185,9 +221,13 @@ def main() -> int:
           f"long trial {C.us(g_id_long.cpu_s / nl)}/frame: "
           f"{od['marginal_per_frame_s'] / (g_id_long.cpu_s / nl):,.1f}x")
     if e2e_os is not None:
-        print(C.ratio_line("end to end per frame (OpenSim IK + ID vs gaitlab analyze)",
-                           e2e_os / ik["frames"], g_e2e.cpu_s / nw, TARGET_E2E))
-        result["ratio_e2e"] = (e2e_os / ik["frames"]) / (g_e2e.cpu_s / nw)
+        print(C.ratio_line("end to end per frame (OpenSim IK + ID, scaled model given, vs "
+                           "gaitlab analysis, subject calibrated beforehand)",
+                           e2e_os / ik["frames"], g_cal.cpu_s / nw, TARGET_E2E))
+        print(f"  the full gaitlab analyze job (static trial and report included): "
+              f"{(e2e_os / ik['frames']) / (g_e2e.cpu_s / nw):,.1f}x")
+        result["ratio_e2e"] = (e2e_os / ik["frames"]) / (g_cal.cpu_s / nw)
+        result["ratio_analyze_job"] = (e2e_os / ik["frames"]) / (g_e2e.cpu_s / nw)
     result.update({"ratio_id": per_os / per_g, "opensim_id": od,
                    "opensim_ik_tool_cpu_s": ik.get("tool_cpu_s")})
     print(json.dumps({k: v for k, v in result.items() if k != "opensim_id"}))

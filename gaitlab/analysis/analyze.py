@@ -25,7 +25,7 @@ from __future__ import annotations
 import time as time_module
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,14 +43,19 @@ from gaitlab.kinematics.joint_angles import (
     reconstruct,
     supported,
 )
+from gaitlab.kinematics.segment_derivatives import segment_derivatives
 from gaitlab.model import anthropometry as anth
 from gaitlab.model.body_model import BodyModel, build_body_model, resolve_subject
 from gaitlab.model.joint_centres import CentreSet, compute_centres
 from gaitlab.model.markersets import MarkerSet, choose_markerset, load_markerset
 from gaitlab.model.skeleton import OPENSIM_GROUND, TOPOLOGY
 
+if TYPE_CHECKING:
+    from gaitlab.analysis.calibration import Calibration
+
 __all__ = [
     "OPENSIM_COLUMNS",
+    "OUTPUTS",
     "AnalysisSettings",
     "AnalysisResult",
     "LegsNotReconstructable",
@@ -66,6 +71,8 @@ OPENSIM_COLUMNS = (
     "arm_flex_r", "arm_add_r", "arm_rot_r", "elbow_flex_r",
     "arm_flex_l", "arm_add_l", "arm_rot_l", "elbow_flex_l",
 )
+#: What :attr:`AnalysisSettings.outputs` may ask for.
+OUTPUTS = ("all", "motion")
 #: The columns a frame needs to be written to the motion file.
 _REQUIRED_COLUMNS = OPENSIM_COLUMNS[:16]
 
@@ -107,6 +114,15 @@ class AnalysisSettings:
     dynamics: run the dynamics (support, GRF, inverse dynamics); plate_cutoff_hz:
     low-pass cutoff of the measured reactions (None: as measured, anti-aliased only);
     plots: write the PNG plots.
+    calibration: the subject already calibrated on its static trial
+    (:func:`gaitlab.analysis.calibration.calibrate`), instead of ``static``: the same
+    results without reading and calibrating the static trial again for every trial.
+    outputs: ``"all"`` (model.json, summary.json, joint_angles.mot and every dynamics
+    file) or ``"motion"``: only what OpenSim's inverse kinematics and dynamics tools
+    write -- joint_angles.mot and the inverse_dynamics*.sto files -- with nothing
+    computed for the report alone (the other structure's comparison, the estimate's
+    checks and comparisons against the plates, summary.json); the result's ``model``
+    then has no structure comparison and ``other_angles`` is None.
     """
 
     out_dir: str | Path | None = None
@@ -124,6 +140,8 @@ class AnalysisSettings:
     dynamics: bool = True
     plate_cutoff_hz: float | None = None
     plots: bool = True
+    calibration: Calibration | None = None
+    outputs: str = "all"
 
     def validate(self) -> AnalysisSettings:
         """Raise :class:`ParameterError` naming the first unusable setting."""
@@ -142,6 +160,11 @@ class AnalysisSettings:
             raise ParameterError("cutoff", self.cutoff_hz, "a positive frequency in Hz")
         if not (np.isfinite(self.max_gap_s) and self.max_gap_s >= 0):
             raise ParameterError("max_gap_s", self.max_gap_s, "a non-negative duration in s")
+        if self.static is not None and self.calibration is not None:
+            raise ParameterError("calibration", self.calibration.source,
+                                 "either a static trial or its calibration, not both")
+        if self.outputs not in OUTPUTS:
+            raise ParameterError("outputs", self.outputs, " or ".join(OUTPUTS))
         if isinstance(self.static, str | Path) and not Path(self.static).is_file():
             raise ParameterError("static", str(self.static), "an existing static-trial file")
         if self.grf is not None and not Path(self.grf).is_file():
@@ -164,9 +187,18 @@ class AnalysisSettings:
         return self
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self) if not isinstance(self.static, Capture) else {
-            **asdict(replace(self, static=None)),
-            "static": self.static.metadata.source_path}
+        """The settings as model.json records them: a calibration as its static trial's
+        path (the same record as with ``static``), ``outputs`` only when not all."""
+        d = asdict(replace(self, static=None, calibration=None))
+        if isinstance(self.static, Capture):
+            d["static"] = self.static.metadata.source_path
+        elif self.static is not None:
+            d["static"] = self.static
+        elif self.calibration is not None:
+            d["static"] = self.calibration.source
+        if self.outputs == "all":
+            del d["outputs"]
+        del d["calibration"]
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in d.items()}
 
 
@@ -188,7 +220,7 @@ class AnalysisResult:
     markerset: MarkerSet
     centres: CentreSet
     angles: JointAngles
-    other_angles: JointAngles
+    other_angles: JointAngles | None
     body: BodyModel
     gaps: GapReport
     filter: FilterReport | None
@@ -259,15 +291,23 @@ def _canonical(capture: Capture) -> Markers:
             from None
 
 
-def _prepare(markers: Markers, labels: set[str], settings: AnalysisSettings
-             ) -> tuple[Markers, GapReport, FilterReport | None]:
+def prepare_markers(markers: Markers, labels: set[str], max_gap_s: float,
+                    cutoff_hz: float | None
+                    ) -> tuple[Markers, GapReport, FilterReport | None]:
+    """Gaps of the markers named in ``labels`` up to ``max_gap_s`` (s) filled, then the
+    markers low-passed at ``cutoff_hz`` (Hz; None: not filtered)."""
     used = tuple(lab for lab in markers.labels if lab in labels)
-    filled, report = fill_gaps(markers, settings.max_gap_s, used)
+    filled, report = fill_gaps(markers, max_gap_s, used)
     frep = None
-    if settings.cutoff_hz is not None:
-        pos, frep = lowpass(filled.positions, filled.rate_hz, settings.cutoff_hz)
+    if cutoff_hz is not None:
+        pos, frep = lowpass(filled.positions, filled.rate_hz, cutoff_hz)
         filled = replace(filled, positions=pos)
     return filled, report, frep
+
+
+def _prepare(markers: Markers, labels: set[str], settings: AnalysisSettings
+             ) -> tuple[Markers, GapReport, FilterReport | None]:
+    return prepare_markers(markers, labels, settings.max_gap_s, settings.cutoff_hz)
 
 
 def _load_static(settings: AnalysisSettings) -> Capture | None:
@@ -281,13 +321,9 @@ def _load_static(settings: AnalysisSettings) -> Capture | None:
 
 
 def _limb_lengths(cs: CentreSet) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for spec in TOPOLOGY:
-        if spec.distal and spec.centre in cs.centres and spec.distal in cs.centres:
-            d = np.linalg.norm(cs.centres[spec.distal] - cs.centres[spec.centre], axis=1)
-            if np.isfinite(d).any():
-                out[spec.child] = float(np.nanmedian(d))
-    return out
+    from gaitlab.analysis.calibration import limb_lengths
+
+    return limb_lengths(cs)
 
 
 def _riding_geometry(subject, cs: CentreSet) -> dict[str, tuple]:
@@ -358,6 +394,20 @@ def _mot_table(result_coords: dict[str, np.ndarray], columns: list[str], n: int
     return keep, {c: table[c][keep] for c in columns}, notes
 
 
+def _coordinate_derivatives(coords: dict[str, np.ndarray], rate: float
+                            ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """First and second time derivatives of every coordinate (per s, per s²), all
+    coordinates in one difference per order (column by column, as one call each)."""
+    if not coords:
+        return {}, {}
+    keys = list(coords)
+    x = np.stack([np.asarray(coords[k], dtype=float) for k in keys], axis=1)
+    v = derivatives.derivative(x, rate)
+    a = derivatives.derivative(v, rate)
+    return ({k: np.ascontiguousarray(v[:, i]) for i, k in enumerate(keys)},
+            {k: np.ascontiguousarray(a[:, i]) for i, k in enumerate(keys)})
+
+
 def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
     return {key: round(float(v), k) for key, v in d.items()}
 
@@ -390,8 +440,11 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     yield Progress(0.02, "markers")
     clock = time_module.perf_counter()
     markers = _canonical(capture)
+    cal = settings.calibration
     static_cap = _load_static(settings)
     static_markers = _canonical(static_cap) if static_cap is not None else None
+    if cal is not None:
+        static_markers = cal.markers
     assumptions: list[str] = []
 
     # Marker set
@@ -427,15 +480,26 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     clock = time_module.perf_counter()
     static_cs = None
     if static_markers is not None:
-        s_used = set(ms.bind(static_markers.labels).values())
-        static_markers, _, _ = _prepare(static_markers, s_used, settings)
-        static_cs = compute_centres(ms, static_markers, static=True)
+        from gaitlab.analysis.calibration import calibration_for
+
+        if cal is None or not cal.fits(ms, settings.max_gap_s, settings.cutoff_hz):
+            # Calibrated here: on the static trial read above, or again on the given
+            # calibration's markers when it was made for another marker set or settings.
+            meta_s = static_cap.metadata if static_cap is not None else None
+            cal = calibration_for(
+                static_markers, meta_s.source_path if meta_s else cal.source,
+                meta_s.sha256 if meta_s else cal.sha256, ms, settings.max_gap_s,
+                settings.cutoff_hz)
+        static_cs = cal.centres
     cs = compute_centres(ms, markers, reference=static_cs)
     missing = cs.missing_leg_landmarks()
     if missing:
         raise LegsNotReconstructable(source, missing, ms.name)
-    for name, c in cs.centres.items():
-        frac = float(np.isfinite(c).all(axis=1).mean())
+    # every centre's share of defined frames in one pass (exact: counts of 0s and 1s)
+    names_c = list(cs.centres)
+    shares = (np.isfinite(np.stack([cs.centres[k] for k in names_c])).all(axis=2).mean(axis=1)
+              if names_c else np.zeros(0))
+    for name, frac in zip(names_c, (float(v) for v in shares), strict=True):
         if frac < 1.0:
             assumptions.append(f"centre {name} undefined in {100 * (1 - frac):.0f} % of "
                                "frames (its landmarks are missing there)")
@@ -448,7 +512,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     subject_notes_at = len(assumptions)
     meta = capture.metadata
     subject = resolve_subject(
-        _limb_lengths(static_cs if static_cs is not None else cs),
+        cal.limb_lengths if cal is not None else _limb_lengths(cs),
         gender=settings.gender, height_m=settings.height_m, mass_kg=settings.mass_kg,
         file_height_m=meta.height_m, file_mass_kg=meta.mass_kg)
     riding = _riding_geometry(subject, cs)
@@ -457,14 +521,20 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     yield Progress(0.3, f"joint angles ({settings.dof} dofs)")
     clock = time_module.perf_counter()
     time = markers.time
-    ja = reconstruct(cs, settings.dof, static=static_cs, riding_geometry=riding, time=time)
+    ja = reconstruct(cs, settings.dof, static=cal.geometry(settings.dof) if cal else None,
+                     riding_geometry=riding, time=time)
     other = 26 if settings.dof == 38 else 38
-    yield Progress(0.4, f"joint angles ({other} dofs, for comparison)")
-    ja_other = reconstruct(cs, other, static=static_cs, riding_geometry=riding, time=time)
-    diff = limb_difference_cm(ja, ja_other)
+    report = settings.outputs == "all"
+    ja_other = None
+    diff: dict[str, float] = {}
+    if report:
+        yield Progress(0.4, f"joint angles ({other} dofs, for comparison)")
+        ja_other = reconstruct(cs, other, static=cal.geometry(other) if cal else None,
+                               riding_geometry=riding, time=time)
+        diff = limb_difference_cm(ja, ja_other)
 
     yield Progress(0.5, "segment inertia and derivatives")
-    rots, origins = ja.skeleton.forward_kinematics(ja.q)
+    rots, origins = ja.pose if ja.pose is not None else ja.skeleton.forward_kinematics(ja.q)
     rate = markers.rate_hz
     heel_local = {seg: pts["heel"] for seg, pts in ja.skeleton.end_points.items()
                   if "heel" in pts and np.isfinite(pts["heel"]).all()}
@@ -473,23 +543,10 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     body = build_body_model(ja.skeleton, subject, heel_local)
     t_model += time_module.perf_counter() - clock
     clock = time_module.perf_counter()
-    seg_com, seg_v, seg_a, seg_w, seg_dw = {}, {}, {}, {}, {}
-    for sm in body.segments:
-        com = origins[sm.name] + np.einsum("nij,j->ni", rots[sm.name], sm.com_local)
-        seg_com[sm.name] = com
-        seg_v[sm.name], seg_a[sm.name] = derivatives.velocity_acceleration(com, rate)
-        seg_w[sm.name] = derivatives.angular_velocity(rots[sm.name], rate)
-        seg_dw[sm.name] = derivatives.derivative(seg_w[sm.name], rate)
-        if settings.cutoff_hz is not None:
-            # Differencing twice multiplies what the marker filter leaves above its
-            # cutoff by the frequency squared (on subject01_walk1 the estimated ground
-            # reaction had 3-10 times the measured power at 6-9 Hz): the accelerations
-            # are low-passed again at the same cutoff.
-            seg_a[sm.name] = lowpass(seg_a[sm.name], rate, settings.cutoff_hz)[0]
-            seg_dw[sm.name] = lowpass(seg_dw[sm.name], rate, settings.cutoff_hz)[0]
+    seg_com, seg_v, seg_a, seg_w, seg_dw = segment_derivatives(
+        body, rots, origins, rate, settings.cutoff_hz)
     coords = dict(ja.coordinates)
-    vel = {k: derivatives.derivative(v, rate) for k, v in coords.items()}
-    acc = {k: derivatives.derivative(v, rate) for k, v in vel.items()}
+    vel, acc = _coordinate_derivatives(coords, rate)
     t_kin += time_module.perf_counter() - clock
 
     # Dynamics: support from the kinematics, the plates' mass, GRF and inverse dynamics.
@@ -545,7 +602,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
                            distribution=settings.distribution,
                            plate_cutoff_hz=settings.plate_cutoff_hz,
                            measured_feet=(measured_feet if settings.plate_cutoff_hz is None
-                                          else None))
+                                          else None), report=report)
         t_dyn = time_module.perf_counter() - clock
     assumptions[subject_notes_at:subject_notes_at] = list(subject.notes)
     timings["model"] = t_model
@@ -570,7 +627,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
             "frames": int(len(time)), "rate_hz": rate,
             "lab_frame": {"vertical": lab.vertical_axis, "progression": lab.progression_axis,
                           "treadmill": lab.treadmill, "method": lab.method},
-            "static": (static_cap.metadata.source_path if static_cap is not None else None),
+            "static": (cal.source if cal is not None else None),
             "grf": (None if settings.grf is None else str(settings.grf)),
         },
         "settings": settings.to_dict(),
@@ -586,7 +643,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         "axial_rotation": {k: v for k, v in ja.frames.axial.items()},
         "reconstruction_error_cm": _round(err),
         "reconstruction_error_max_cm": _round(err_max),
-        "structure_comparison": {
+        "structure_comparison": None if ja_other is None else {
             "structures": [settings.dof, other],
             "per_limb_difference_cm": _round(diff),
             "mean_difference_cm": round(float(np.mean(list(diff.values()))), 3)
@@ -628,15 +685,17 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
                           "Units are S.I. units (second, meters, Newtons, ...)",
                           "Angles are in degrees."])
             files["joint_angles.mot"] = str(mot)
-            atomic_write_text(out / "model.json", json_document(model) + "\n")
-            files["model.json"] = str(out / "model.json")
+            if report:
+                atomic_write_text(out / "model.json", json_document(model) + "\n")
+                files["model.json"] = str(out / "model.json")
             if dyn is not None:
                 from gaitlab.analysis.report import write_dynamics_files
 
                 files.update(write_dynamics_files(out, dyn, time, keep, lab, columns, source,
-                                                  settings, assumptions))
+                                                  settings, assumptions,
+                                                  generalized_only=not report))
         timings["write"] = time_module.perf_counter() - clock
-    if dyn is not None:
+    if dyn is not None and report:
         from gaitlab.analysis.report import dynamics_summary
 
         summary = dynamics_summary(dyn, subject, plate_mass, settings, source, timings,

@@ -244,6 +244,7 @@ def run_dynamics(
     distribution="smooth_transition",
     plate_cutoff_hz: float | None = None,
     measured_feet: tuple | None = None,
+    report: bool = True,
 ) -> DynamicsResult:
     """The dynamics of one analysed motion (see the module).
 
@@ -251,7 +252,10 @@ def run_dynamics(
     plate_cutoff_hz: low-pass cutoff of the measured reactions (None: only an anti-alias
     filter at 0.4 x the frame rate, i.e. the reactions as measured).  measured_feet:
     ``plates_to_feet(body, plates, plate_cutoff_hz)`` when the caller computed it already
-    (the body mass from the plates needs it too).
+    (the body mass from the plates needs it too).  report: also the checks and
+    comparisons the report holds (the estimate's residuals, gait validity, the estimate
+    against the measured reactions, contact timing); without, the loads and generalized
+    forces only (the other fields keep their defaults).
     """
     mass = body.total_mass_kg
     notes: list[str] = []
@@ -267,6 +271,17 @@ def run_dynamics(
     loads = inverse_dynamics(body, estimate)
     axes = dof_axes(skeleton, q)  # the same for both loads
     gen = generalized_forces(skeleton, q, loads, segment_rotation, axes)
+    if not report:
+        lab = (lab_inverse_dynamics(body, plates, cutoff_hz=plate_cutoff_hz,
+                                    feet=measured_feet) if plates else None)
+        if lab is not None:
+            notes.extend(lab.notes)
+        return DynamicsResult(
+            body=body, support=support, estimate=estimate, loads=loads, generalized=gen,
+            estimate_checks=(), lab=lab,
+            generalized_measured=(None if lab is None else generalized_forces(
+                skeleton, q, lab.loads, segment_rotation, axes)),
+            notes=tuple(notes))
     speed = walking_speed(body, support)
     validity = tuple(gait_validity(support, {s: estimate.force(s)[:, 2] for s in SIDES},
                                    mass, speed))

@@ -131,14 +131,24 @@ def write_generalized(path: str | Path, time: np.ndarray, columns: Mapping[str, 
     notes: list[str] = []
     n = len(time)
     idx = np.arange(n)
-    out: dict[str, np.ndarray] = {}
-    for name in order:
-        if name not in columns:
-            continue
-        v = np.asarray(columns[name], float).copy()
-        bad = keep & ~np.isfinite(v)
+    names = [name for name in order if name in columns]
+    # the columns as the rows of one block: one finiteness check and one selection of
+    # the kept frames for all (~40 columns), the undefined ones mended row by row
+    values = [np.asarray(columns[name], float) for name in names]
+    if all(v.shape == (n,) for v in values):
+        block = np.array(values).reshape(len(names), n)
+        finite = np.isfinite(block)
+        mend = np.flatnonzero((keep & ~finite).any(axis=1)) if names else []
+    else:  # odd shapes: column by column (format_motion says what is wrong)
+        block, finite, mend = None, None, range(len(names))
+    rows: dict[int, np.ndarray] = {}
+    for i in mend:
+        name = names[i]
+        v = values[i].copy() if block is None else block[i]
+        fin = np.isfinite(v) if block is None else finite[i]
+        bad = keep & ~fin
         if bad.any():
-            ok = keep & np.isfinite(v)
+            ok = keep & fin
             if ok.any():
                 v[bad] = np.interp(idx[bad], idx[ok], v[ok])
                 notes.append(f"{Path(path).name}: {name} interpolated over {int(bad.sum())} "
@@ -146,7 +156,10 @@ def write_generalized(path: str | Path, time: np.ndarray, columns: Mapping[str, 
             else:
                 v[:] = 0.0
                 notes.append(f"{Path(path).name}: {name} undefined throughout, written as 0")
-        out[name] = v[keep]
+        rows[i] = v[keep]
+    kept = block[:, keep] if block is not None else None
+    out: dict[str, np.ndarray] = {
+        name: rows[i] if i in rows else kept[i] for i, name in enumerate(names)}
     p = write_motion(path, time[keep], out, name="Inverse Dynamics Generalized Forces",
                      in_degrees=False, comments=list(comments))
     return p, notes

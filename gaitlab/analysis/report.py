@@ -52,12 +52,18 @@ def dynamics_keep(dyn: DynamicsResult, keep: np.ndarray) -> np.ndarray:
 
 def write_dynamics_files(out: Path, dyn: DynamicsResult, time: np.ndarray, keep: np.ndarray,
                          lab: LabFrame, mot_columns: Sequence[str], source: str, settings,
-                         notes: list[str]) -> dict[str, str]:
+                         notes: list[str], generalized_only: bool = False
+                         ) -> dict[str, str]:
     """Write the dynamics files into ``out``; returns name -> path.  Notes are appended to
-    ``notes`` (columns interpolated or zero)."""
+    ``notes`` (columns interpolated or zero).  generalized_only: only the generalized
+    forces (inverse_dynamics.sto, inverse_dynamics_measured.sto: what OpenSim's
+    inverse dynamics tool writes)."""
     files: dict[str, str] = {}
     ok = dynamics_keep(dyn, keep)
     name = Path(source).name
+    if generalized_only:
+        _write_generalized(out, dyn, time, ok, mot_columns, name, notes, files)
+        return files
     files["support.csv"] = str(outputs.write_text(out / "support.csv",
                                                   outputs.support_csv(time, dyn.support, ok)))
     comments = [f"gaitlab {__version__} ground reactions estimated from the kinematics of "
@@ -67,6 +73,26 @@ def write_dynamics_files(out: Path, dyn: DynamicsResult, time: np.ndarray, keep:
         out / "grf_estimated.mot", time, dyn.estimate.feet, lab, ok, comments))
     files["grf_estimated.xml"] = str(outputs.write_text(
         out / "grf_estimated.xml", outputs.external_loads_xml("grf_estimated.mot")))
+    _write_generalized(out, dyn, time, ok, mot_columns, name, notes, files)
+    if getattr(settings, "plots", True):
+        from gaitlab.analysis import plots
+
+        mass = dyn.body.total_mass_kg
+        est = {s: dyn.estimate.force(s) for s in SIDES}
+        meas = None if dyn.lab is None else {s: dyn.lab.grf[s].force for s in SIDES}
+        files["grf.png"] = str(plots.plot_grf(out / "grf.png", time, est, meas,
+                                              dyn.support.contact, mass, ok, title=name))
+        files["joint_torques.png"] = str(plots.plot_joint_torques(
+            out / "joint_torques.png", time, dyn.generalized, dyn.generalized_measured, mass,
+            ok, title=name))
+    return files
+
+
+def _write_generalized(out: Path, dyn: DynamicsResult, time: np.ndarray, ok: np.ndarray,
+                       mot_columns: Sequence[str], name: str, notes: list[str],
+                       files: dict[str, str]) -> None:
+    """inverse_dynamics.sto (estimated GRF) and, with measured reactions,
+    inverse_dynamics_measured.sto, into ``files``; their notes appended to ``notes``."""
     order = generalized_order(mot_columns)
     p, n1 = outputs.write_generalized(
         out / "inverse_dynamics.sto", time, dyn.generalized, order, ok,
@@ -82,18 +108,6 @@ def write_dynamics_files(out: Path, dyn: DynamicsResult, time: np.ndarray, keep:
              "Units are S.I. units (second, meters, Newtons, ...)"])
         files["inverse_dynamics_measured.sto"] = str(p)
         notes.extend(n2)
-    if getattr(settings, "plots", True):
-        from gaitlab.analysis import plots
-
-        mass = dyn.body.total_mass_kg
-        est = {s: dyn.estimate.force(s) for s in SIDES}
-        meas = None if dyn.lab is None else {s: dyn.lab.grf[s].force for s in SIDES}
-        files["grf.png"] = str(plots.plot_grf(out / "grf.png", time, est, meas,
-                                              dyn.support.contact, mass, ok, title=name))
-        files["joint_torques.png"] = str(plots.plot_joint_torques(
-            out / "joint_torques.png", time, dyn.generalized, dyn.generalized_measured, mass,
-            ok, title=name))
-    return files
 
 
 def _residuals(checks, force_rms=None, moment_rms=None, force_max=None, moment_max=None):

@@ -30,6 +30,7 @@ blindly (:func:`resolve_lab_frame`, :func:`with_lab_frame`).
 
 from __future__ import annotations
 
+import functools
 import re
 import warnings
 from dataclasses import replace
@@ -107,6 +108,34 @@ def _nanmedian(a: np.ndarray, axis: int) -> np.ndarray:
     return out[()] if out.ndim == 0 else out
 
 
+def _nanpercentile(a: np.ndarray, q: float) -> np.ndarray:
+    """``np.nanpercentile(a, q, axis=0)`` of an ``(n, k)`` array, the same values.
+
+    numpy takes each column's percentile of its finite values one column at a time
+    (``apply_along_axis``, ~0.1 ms a column); this sorts the columns together (NaN
+    last) and applies numpy's own "linear" rule to each: the virtual index
+    ``(count - 1) q / 100``, the two order statistics around it and numpy's
+    interpolation (``_lerp``: ``a + (b - a) t``, or ``b - (b - a)(1 - t)`` for
+    ``t >= 0.5``).  Columns with fewer than two finite values take numpy's path.
+    """
+    a = np.asarray(a, dtype=float)
+    if a.ndim != 2 or a.shape[0] < 2 or a.shape[1] == 0:
+        return _quiet(np.nanpercentile, a, q, axis=0)
+    srt = np.sort(a, axis=0)
+    count = a.shape[0] - np.count_nonzero(np.isnan(a), axis=0)
+    virtual = (count - 1) * (float(q) / 100)
+    k = np.clip(np.floor(virtual).astype(np.intp), 0, a.shape[0] - 2)
+    cols = np.arange(a.shape[1])
+    lo, hi = srt[k, cols], srt[k + 1, cols]
+    t = virtual - k
+    with np.errstate(invalid="ignore"):
+        diff = hi - lo
+        out = np.where(t >= 0.5, hi - diff * (1 - t), lo + diff * t)
+    for j in np.flatnonzero(count < 2):
+        out[j] = _quiet(np.nanpercentile, a[:, j], q)
+    return out
+
+
 def _signed(axis: int, sign: float) -> str:
     return ("+" if sign >= 0 else "-") + AXIS_NAMES[axis]
 
@@ -137,6 +166,13 @@ def label_groups(labels: tuple[str, ...] | list[str]) -> dict[str, list[int]]:
     """Indices of the markers in each anatomical group (``foot``, ``upper``,
     ``pelvis_front``...), recognised from label stems such as ``RTOE``, ``R.Heel``,
     ``LASI``, ``V.Sacral``; a label matching both ``foot`` and ``upper`` is in neither."""
+    # Every trial of a session has the same labels: their tokenising (~1 ms for 40
+    # labels) is done once per label list.
+    return {g: list(idx) for g, idx in _label_groups(tuple(labels)).items()}
+
+
+@functools.lru_cache(maxsize=64)
+def _label_groups(labels: tuple[str, ...]) -> dict[str, tuple[int, ...]]:
     groups: dict[str, list[int]] = {g: [] for g in _KEYS}
     for i, label in enumerate(labels):
         toks = _tokens(label)
@@ -145,7 +181,7 @@ def label_groups(labels: tuple[str, ...] | list[str]) -> dict[str, list[int]]:
             continue
         for g in hits:
             groups[g].append(i)
-    return groups
+    return {g: tuple(idx) for g, idx in groups.items()}
 
 
 def _group_mean(pos: np.ndarray, idx: list[int]) -> np.ndarray:
@@ -261,8 +297,9 @@ class _Motion:
             self.body = np.zeros((self.n_frames, 3))
         self.net = self.body[-1] - self.body[0] if self.n_frames else np.zeros(3)
         spread = _quiet(np.nanmax, used, axis=1) - _quiet(np.nanmin, used, axis=1)
-        self.spread_p10 = np.nan_to_num(_quiet(np.nanpercentile, spread, 10, axis=0))
-        self.travel = np.percentile(self.body, 98, axis=0) - np.percentile(self.body, 2, axis=0)
+        self.spread_p10 = np.nan_to_num(_nanpercentile(spread, 10))
+        # (the body's path is finite: numpy's percentile, without its ~0.1 ms a call)
+        self.travel = _nanpercentile(self.body, 98) - _nanpercentile(self.body, 2)
         self.heights = _nanmedian(pos, axis=0)  # (m, 3) per-marker medians
 
     def relative(self, idx: np.ndarray) -> np.ndarray:
@@ -421,8 +458,8 @@ def _belt_speed(motion: _Motion, feet: np.ndarray, up: np.ndarray,
     if vel.shape[0] == 0:
         return None
     h = motion.pos[:-1, feet, :] @ up
-    lo = _quiet(np.nanpercentile, h, 5, axis=0)
-    hi = _quiet(np.nanpercentile, h, 95, axis=0)
+    lo = _nanpercentile(h, 5)
+    hi = _nanpercentile(h, 95)
     stance = (h <= lo + 0.25 * (hi - lo)) & (np.abs(vel @ up) < 0.25)
     v = (vel @ forward)[stance]
     v = v[np.isfinite(v)]

@@ -85,8 +85,28 @@ def read_opensim_table(path: str | Path) -> tuple[list[str], np.ndarray, dict[st
     the old ``datarows``/``datacolumns``), when given, are checked against what is read.
     """
     text, _ = read_text(path)
-    lines = text.split("\n")
-    end = next((i for i, ln in enumerate(lines) if ln.strip().lower() == "endheader"), None)
+    # The header and the label line are split off line by line; the data rows stay one
+    # block (splitting a long capture's 360,000 rows into lines and joining them again
+    # took ~0.3 s).  ``lines`` holds the lines up to the labels; ``starts[i]`` is the
+    # offset of line i in ``text``.
+    lines: list[str] = []
+    starts: list[int] = []
+    end = label_idx = None
+    pos = 0
+    while pos <= len(text):
+        nl = text.find("\n", pos)
+        stop = len(text) if nl < 0 else nl
+        lines.append(text[pos:stop])
+        starts.append(pos)
+        i = len(lines) - 1
+        if end is None and lines[i].strip().lower() == "endheader":
+            end = i
+        elif end is not None and lines[i].strip():
+            label_idx = i
+            break
+        if nl < 0:
+            break
+        pos = nl + 1
     if end is None:
         raise CaptureReadError(path, "no 'endheader' line: not an OpenSim .mot/.sto table")
     header: dict[str, str] = {}
@@ -105,7 +125,6 @@ def read_opensim_table(path: str | Path) -> tuple[list[str], np.ndarray, dict[st
     if comments:
         header["comments"] = "\n".join(comments)
 
-    label_idx = next((i for i in range(end + 1, len(lines)) if lines[i].strip()), None)
     if label_idx is None:
         raise CaptureReadError(path, f"line {end + 2}: no column labels after 'endheader'")
     label_line = lines[label_idx].rstrip("\r")
@@ -126,19 +145,20 @@ def read_opensim_table(path: str | Path) -> tuple[list[str], np.ndarray, dict[st
             f"{len(columns)} column labels"
         )
 
-    body_lines = lines[label_idx + 1:]
-    if not any(ln.strip() for ln in body_lines):
+    # the rows: what follows the label line ("\n".join of the lines after it)
+    nl = text.find("\n", starts[label_idx])
+    body = "" if nl < 0 else text[nl + 1:]
+    if _NON_SPACE.search(body) is None:
         data = np.empty((0, len(columns)))
     else:
-        body = "\n".join(body_lines)
         try:
             data = parse_decimal_table(body, len(columns))
             if data is None:  # not plain decimals: numpy's parser (and its errors)
                 data = np.loadtxt(io.StringIO(body), dtype=float, ndmin=2, comments=None)
         except ValueError:
-            raise _scan_rows(path, body_lines, label_idx + 1, len(columns), columns) from None
+            raise _scan_rows(path, body.split("\n"), label_idx + 1, len(columns), columns) from None
         if data.shape[1] != len(columns):
-            raise _scan_rows(path, body_lines, label_idx + 1, len(columns), columns)
+            raise _scan_rows(path, body.split("\n"), label_idx + 1, len(columns), columns)
     n_rows_hdr = _header_int(path, header, "nRows", "datarows")
     if n_rows_hdr is not None and n_rows_hdr != data.shape[0]:
         raise CaptureReadError(
@@ -146,6 +166,9 @@ def read_opensim_table(path: str | Path) -> tuple[list[str], np.ndarray, dict[st
             "found" + (" (truncated file?)" if data.shape[0] < n_rows_hdr else "")
         )
     return columns, data, header
+
+
+_NON_SPACE = re.compile(r"\S")
 
 
 @dataclass(frozen=True, eq=False)

@@ -147,7 +147,7 @@ def format_motion(
     if n > 1 and np.any(np.diff(t) <= 0):
         raise ParameterError("time", "not increasing", "strictly increasing times")
     for c in names:
-        if not c or any(ch.isspace() for ch in c):
+        if not c or any(map(str.isspace, c)):
             raise ParameterError("column name", c, "a name without spaces")
     head = [name, "version=1", f"nRows={n}", f"nColumns={len(names) + 1}",
             f"inDegrees={'yes' if in_degrees else 'no'}"]

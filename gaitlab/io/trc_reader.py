@@ -49,7 +49,7 @@ def read_text(path: str | Path) -> tuple[str, str]:
         raw = Path(path).read_bytes()
     except OSError as exc:
         raise CaptureReadError(path, f"cannot open the file ({exc.strerror or exc})") from None
-    if not raw.strip():
+    if not raw or raw.isspace():  # raw.strip() empty, without copying the bytes
         raise CaptureReadError(path, "the file is empty")
     if b"\x00" in raw[:65536]:
         raise CaptureReadError(path, "binary data (NUL bytes): not a text file")

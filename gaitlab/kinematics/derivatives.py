@@ -18,6 +18,7 @@ __all__ = [
     "derivative",
     "velocity_acceleration",
     "angular_velocity",
+    "angular_velocity_stacked",
     "angular_acceleration",
 ]
 
@@ -43,6 +44,26 @@ def angular_velocity(rotation: np.ndarray, rate_hz: float) -> np.ndarray:
     w = dr @ np.swapaxes(r, 1, 2)
     w = 0.5 * (w - np.swapaxes(w, 1, 2))
     return np.stack([w[:, 2, 1], w[:, 0, 2], w[:, 1, 0]], axis=-1)
+
+
+def angular_velocity_stacked(rotation: np.ndarray, rate_hz: float) -> np.ndarray:
+    """:func:`angular_velocity` of rotations ``(n, k, 3, 3)`` (k frames side by side):
+    ``(n, k, 3)`` rad/s in lab axes.
+
+    Only the three pairs of entries of ``dR/dt R^T`` that the skew part needs, each a
+    three-term sum over whole arrays, instead of every 3 x 3 product (a stacked matmul
+    of ~10^6 small matrices, 2x slower); the same formula, the sums grouped as written
+    (agrees with :func:`angular_velocity` to an ulp or so).
+    """
+    r = np.asarray(rotation, dtype=float)
+    dr = derivative(r, rate_hz)
+
+    def entry(i: int, j: int) -> np.ndarray:  # (dR R^T)[i, j] = sum_k dR[i, k] R[j, k]
+        return (dr[..., i, 0] * r[..., j, 0] + dr[..., i, 1] * r[..., j, 1]
+                + dr[..., i, 2] * r[..., j, 2])
+
+    return np.stack([0.5 * (entry(2, 1) - entry(1, 2)), 0.5 * (entry(0, 2) - entry(2, 0)),
+                     0.5 * (entry(1, 0) - entry(0, 1))], axis=-1)
 
 
 def angular_acceleration(rotation: np.ndarray, rate_hz: float) -> np.ndarray:

@@ -105,13 +105,53 @@ def _edge_extension(x: np.ndarray, pad: int, fit: int) -> np.ndarray:
     """
     n = x.shape[0]
     d = np.arange(1, pad + 1, dtype=float)[:, None]
-    s = np.arange(fit, dtype=float)
     # second-order polynomial fit per column: the x^2 coefficient is half the curvature
-    acc_start = 2.0 * np.polyfit(s, x[:fit], 2)[0]
-    acc_end = 2.0 * np.polyfit(s, x[n - fit:], 2)[0]
+    acc_start = 2.0 * _quadratic_coefficient(x[:fit])
+    acc_end = 2.0 * _quadratic_coefficient(x[n - fit:])
     post = 2.0 * x[-1] - x[n - 1 - d[:, 0].astype(int)] + acc_end * d**2
     pre = (2.0 * x[0] - x[d[:, 0].astype(int)] + acc_start * d**2)[::-1]
     return np.concatenate([pre, x, post])
+
+
+@functools.lru_cache(maxsize=64)
+def _vander2(fit: int) -> tuple[np.ndarray, np.ndarray, float]:
+    # np.polyfit's design matrix for x = 0, 1, ... fit - 1, degree 2: the Vandermonde
+    # matrix with its columns scaled to unit norm, the scales and its rcond
+    s = np.arange(fit, dtype=float) + 0.0
+    lhs = np.vander(s, 3)
+    scale = np.sqrt((lhs * lhs).sum(axis=0))
+    lhs /= scale
+    lhs.flags.writeable = False
+    return lhs, scale, len(s) * np.finfo(float).eps
+
+
+def _quadratic_coefficient(y: np.ndarray) -> np.ndarray:
+    """``np.polyfit(np.arange(len(y)), y, 2)[0]`` per column of ``y`` (fit, k): the same
+    least-squares solve with the same inputs, the design matrix built once per length
+    (polyfit rebuilds and checks it on every call)."""
+    lhs, scale, rcond = _vander2(y.shape[0])
+    c = np.linalg.lstsq(lhs, np.asarray(y) + 0.0, rcond)[0]
+    return c[0] / scale[0]
+
+
+@functools.lru_cache(maxsize=64)
+def _sos_zi(sos_bytes: bytes, n_sections: int) -> np.ndarray:
+    # sosfilt_zi solves a small linear system per section (~0.1 ms); the sections are
+    # the same few designs throughout an analysis
+    zi = signal.sosfilt_zi(np.frombuffer(sos_bytes).reshape(n_sections, 6))
+    zi.flags.writeable = False
+    return zi
+
+
+def _sosfiltfilt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``signal.sosfiltfilt(sos, x, axis=0, padtype=None)`` of ``x (n, k)``: scipy's own
+    steps (initial conditions scaled by the first sample, forwards; scaled by the last
+    output, backwards) with the initial conditions cached."""
+    sos = np.ascontiguousarray(sos, dtype=float)
+    zi = _sos_zi(sos.tobytes(), sos.shape[0]).reshape(sos.shape[0], 2, 1)
+    y, _ = signal.sosfilt(sos, x, axis=0, zi=zi * x[0:1])
+    y, _ = signal.sosfilt(sos, y[::-1], axis=0, zi=zi * y[-1:])
+    return y[::-1]
 
 
 def _filtfilt(sos: np.ndarray, x: np.ndarray, rate_hz: float, cutoff_hz: float,
@@ -120,7 +160,7 @@ def _filtfilt(sos: np.ndarray, x: np.ndarray, rate_hz: float, cutoff_hz: float,
     n = x.shape[0]
     pad = min(n - 1, max(padlen, int(round(1.5 * rate_hz / cutoff_hz))))
     fit = min(n, max(5, int(round(0.1 * rate_hz))))
-    y = signal.sosfiltfilt(sos, _edge_extension(x, pad, fit), axis=0, padtype=None)
+    y = _sosfiltfilt(sos, _edge_extension(x, pad, fit))
     return y[pad:pad + n]
 
 
@@ -138,14 +178,22 @@ def lowpass(
     sos = _design(rate_hz, cutoff_hz, order)
     x = np.asarray(x, dtype=float)
     shape = x.shape
-    flat = x.reshape(shape[0], -1).copy()
+    flat = x.reshape(shape[0], -1)
     # sosfiltfilt's default padding; a run must be longer than it to be filtered.
     padlen = 3 * (2 * len(sos) + 1)
     finite = np.isfinite(flat)
     full = finite.all(axis=0)
     runs_ok = 0
     runs_short = 0
-    if full.any() and shape[0] > padlen:
+    whole = bool(full.size) and bool(full.all()) and shape[0] > padlen
+    if not whole:
+        flat = flat.copy()  # filled in place below (the caller's array is not touched)
+    if whole:
+        # every column complete (the usual case): the block as it is, without the
+        # boolean-mask copy in and out (two copies of a long capture's markers)
+        flat = _filtfilt(sos, flat, rate_hz, cutoff_hz, padlen)
+        runs_ok += int(full.sum())
+    elif full.any() and shape[0] > padlen:
         flat[:, full] = _filtfilt(sos, flat[:, full], rate_hz, cutoff_hz, padlen)
         runs_ok += int(full.sum())
     elif full.any():

@@ -104,9 +104,14 @@ def fill_gaps(
     gaps: list[Gap] = []
     never: list[str] = []
     wanted = markers.labels if labels is None else tuple(labels)
+    # which samples each marker has, for all markers in one pass (a marker met again
+    # after its gaps were filled is looked at afresh)
+    seen_all = np.all(np.isfinite(pos), axis=2)
+    looked: set[int] = set()
     for label in wanted:
         j = markers.index(label)
-        seen = np.all(np.isfinite(pos[:, j, :]), axis=1)
+        seen = seen_all[:, j] if j not in looked else np.all(np.isfinite(pos[:, j, :]), axis=1)
+        looked.add(j)
         if not seen.any():
             never.append(label)
             continue

@@ -469,7 +469,8 @@ class JointAngles:
     between the skeleton's and the markers' distal centre, m.  rest / child_offsets: what
     :func:`solve_frames` needs to solve further frames of the same subject (per-frame
     work only: ``solve_frames(cs, structure, ja.rest, ja.child_offsets)`` then
-    :func:`joint_variables`).
+    :func:`joint_variables`).  pose: ``skeleton.forward_kinematics(q)``, the segments'
+    rotations and origins (m) the reconstruction error was measured with.
     """
 
     time: np.ndarray
@@ -482,15 +483,27 @@ class JointAngles:
     notes: tuple[str, ...] = field(default_factory=tuple)
     rest: dict[str, np.ndarray] = field(default_factory=dict)
     child_offsets: dict[str, dict[str, np.ndarray]] | None = None
+    pose: tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None = None
 
     def error_cm(self) -> dict[str, float]:
         """Mean reconstruction error per limb, cm (frames where it is defined)."""
-        return {k: float(np.nanmean(v) * 100.0) for k, v in self.error_m.items()
-                if np.isfinite(v).any()}
+        keys, e = self._errors()
+        return dict(zip(keys, (float(v) for v in np.nanmean(e, axis=1) * 100.0),
+                        strict=True)) if keys else {}
 
     def error_max_cm(self) -> dict[str, float]:
-        return {k: float(np.nanmax(v) * 100.0) for k, v in self.error_m.items()
-                if np.isfinite(v).any()}
+        """Largest reconstruction error per limb, cm."""
+        keys, e = self._errors()
+        return dict(zip(keys, (float(v) for v in np.nanmax(e, axis=1) * 100.0),
+                        strict=True)) if keys else {}
+
+    def _errors(self) -> tuple[list[str], np.ndarray]:
+        # the limbs defined somewhere, stacked: each row reduced as its own array would
+        # be (a mean or a maximum per limb, one call for all)
+        keys = [k for k, v in self.error_m.items() if np.isfinite(v).any()]
+        if not keys:
+            return [], np.empty((0, 0))
+        return keys, np.stack([self.error_m[k] for k in keys])
 
 
 #: Segments whose geometry a static trial gives (the others keep the motion's).
@@ -529,85 +542,155 @@ def _segment_points(frames: SegmentFrames, cs: CentreSet, seg: str) -> dict[str,
     return points
 
 
+def _local_means(rot: np.ndarray, origin: np.ndarray, points: list[np.ndarray]
+                 ) -> list[np.ndarray]:
+    """:func:`_local_mean` of several points ``(n, 3)`` in one segment's axes.
+
+    Short trials: one product for all the points; where every frame of every point is
+    defined (the usual case) one mean over the frames, which adds the frames in the same
+    order as a point's own mean (a reduction across rows), else each point's own.
+    """
+    if len(points) == 1 or rot.shape[0] * len(points) > 20_000:
+        # long trials: the stacked product's broadcasting costs more than the calls
+        return [_local_mean(rot, origin, p) for p in points]
+    v = np.einsum("nji,nkj->nki", rot, np.stack(points, axis=1) - origin[:, None, :])
+    ok = np.isfinite(v).all(axis=2)
+    if ok.all():
+        return list(v.mean(axis=0))
+    return [v[ok[:, k], k].mean(axis=0) if ok[:, k].any() else np.full(3, np.nan)
+            for k in range(len(points))]
+
+
 def geometry(frames: SegmentFrames, cs: CentreSet) -> tuple[
         dict[str, np.ndarray], dict[str, dict[str, np.ndarray]], dict[str, float]]:
     """Joint offsets in parent axes, segment points in own axes, lengths: frame means."""
     offsets: dict[str, np.ndarray] = {}
     points: dict[str, dict[str, np.ndarray]] = {s: {} for s in frames.rotation}
     lengths: dict[str, float] = {}
+    # segment -> the points to average in its axes: (offset joint or None, name, point)
+    wanted: dict[str, list[tuple[str | None, str, np.ndarray]]] = {}
+    spans: list[tuple[str, str, str]] = []  # (segment, distal centre, proximal centre)
     with np.errstate(invalid="ignore"):
         for spec in TOPOLOGY:
             if spec.centre in cs.centres:
-                offsets[spec.name] = _local_mean(frames.rotation[spec.parent],
-                                                 frames.origin[spec.parent],
-                                                 cs.centres[spec.centre])
-                points[spec.parent][spec.centre] = offsets[spec.name]
+                wanted.setdefault(spec.parent, []).append(
+                    (spec.name, spec.centre, cs.centres[spec.centre]))
             if spec.distal and spec.distal in cs.centres and spec.centre in cs.centres:
-                loc = _local_mean(frames.rotation[spec.child], frames.origin[spec.child],
-                                  cs.centres[spec.distal])
-                points[spec.child][spec.distal] = loc
-                lengths[spec.child] = float(np.nanmean(np.linalg.norm(
-                    cs.centres[spec.distal] - cs.centres[spec.centre], axis=1)))
+                wanted.setdefault(spec.child, []).append(
+                    (None, spec.distal, cs.centres[spec.distal]))
+                spans.append((spec.child, spec.distal, spec.centre))
+        if spans:
+            # every segment's mean length in one norm and one mean (each row of the
+            # stack reduced as its own array would be)
+            d = np.stack([cs.centres[a] - cs.centres[b] for _, a, b in spans])
+            means = np.nanmean(np.linalg.norm(d, axis=2), axis=1)
+            for (child, _, _), v in zip(spans, means, strict=True):
+                lengths[child] = float(v)
         for seg, start in cs.long_origins.items():
             if seg in frames.rotation:
-                points[seg]["heel"] = _local_mean(frames.rotation[seg], frames.origin[seg],
-                                                  start)
+                wanted.setdefault(seg, []).append((None, "heel", start))
+        for seg, jobs in wanted.items():
+            means = _local_means(frames.rotation[seg], frames.origin[seg],
+                                 [p for _, _, p in jobs])
+            for (joint, name, _), loc in zip(jobs, means, strict=True):
+                if joint is not None:
+                    offsets[joint] = loc
+                points[seg][name] = loc
     return offsets, points, lengths
+
+
+@dataclass(frozen=True, eq=False)
+class StaticGeometry:
+    """What :func:`reconstruct` takes from a static trial, for one structure.
+
+    rest: rest rotations of :data:`STATIC_REST` joints (static posture); static_rest:
+    those plus the static feet's ankle rest (the sole at right angles to the shank);
+    trunk_offsets: the trunk's child centres in its axes (m); frames: the static trial's
+    solved segment frames; offsets / points / lengths: its mean geometry (m, as
+    :func:`geometry` returns).  Depends on the static trial and the structure only, so a
+    subject calibrated once serves every trial (:func:`static_geometry`).
+    """
+
+    structure: int
+    rest: dict[str, np.ndarray]
+    static_rest: dict[str, np.ndarray]
+    trunk_offsets: dict[str, dict[str, np.ndarray]]
+    frames: SegmentFrames
+    offsets: dict[str, np.ndarray]
+    points: dict[str, dict[str, np.ndarray]]
+    lengths: dict[str, float]
+
+
+def static_geometry(static: CentreSet, structure: int = 38) -> StaticGeometry:
+    """The static trial's rest posture and geometry for ``structure`` (38 or 26)."""
+    if structure not in (38, 26):
+        raise ValueError("structure must be 38 or 26")
+    rest = rest_posture(solve_frames(static, structure, only=STATIC_REST))
+    static_rest = dict(rest)
+    for side in ("r", "l"):
+        sb = static.foot_pitch.get(f"foot_{side}", (0.0, ""))[0]
+        static_rest[f"ankle_{side}"] = rot_z(-sb)
+    # the trunk's child centres in its anatomical frame (no offsets yet): the lumbar only
+    first = solve_frames(static, structure, static_rest, only=("lumbar",))
+    trunk_offsets = {"trunk": _segment_points(first, static, "trunk")}
+    frames = solve_frames(static, structure, static_rest, trunk_offsets)
+    offsets, points, lengths = geometry(frames, static)
+    return StaticGeometry(structure, rest, static_rest, trunk_offsets, frames, offsets,
+                          points, lengths)
 
 
 def reconstruct(
     cs: CentreSet,
     structure: int = 38,
-    static: CentreSet | None = None,
+    static: CentreSet | StaticGeometry | None = None,
     riding_geometry: dict[str, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]
     | None = None,
     time: np.ndarray | None = None,
 ) -> JointAngles:
     """Solve the joint angles of a trial and build its skeleton (see module doc).
 
-    static: the static trial's centres (same marker set): its posture gives the rest
-    rotations of knees, ankles and elbows and its mean geometry the translation
-    parameters; otherwise they are averaged over the motion.
+    static: the static trial's centres (same marker set), or their
+    :func:`static_geometry` for this structure (computed once for many trials: the same
+    result): its posture gives the rest rotations of knees, ankles and elbows and its
+    mean geometry the translation parameters; otherwise they are averaged over the motion.
     riding_geometry: joint -> (offset in parent axes, rest rotation, points of the child in
     its axes) for segments that may ride (their geometry cannot come from markers; the
     analysis estimates it from the stature); measured values are kept when they exist.
     """
     if structure not in (38, 26):
         raise ValueError("structure must be 38 or 26")
+    if isinstance(static, CentreSet):
+        static = static_geometry(static, structure)
+    elif static is not None and static.structure != structure:
+        raise ValueError(f"static geometry of the {static.structure}-dof structure given "
+                         f"for {structure}")
     notes: list[str] = []
     rest: dict[str, np.ndarray] = {}
-    geo_cs, geo_source = cs, "averaged over the motion"
     trunk_offsets = None
     if static is not None:
-        s_frames = solve_frames(static, structure, only=STATIC_REST)
-        rest = rest_posture(s_frames)
+        rest = dict(static.rest)
         notes.append("rest posture of " + ", ".join(sorted(rest))
                      + " from the static trial (angles zero in quiet standing)")
-        geo_cs, geo_source = static, "from the static trial"
     # The ankle's rest value: the sole, not the foot's long reference, is at right angles
     # to the shank at 0 deg (see CentreSet.foot_pitch).
     for side in ("r", "l"):
         beta = cs.foot_pitch.get(f"foot_{side}", (0.0, ""))[0]
         if beta:
             rest[f"ankle_{side}"] = rot_z(-beta)
-    static_rest = dict(rest)
-    for side in ("r", "l"):
-        if static is not None:
-            sb = static.foot_pitch.get(f"foot_{side}", (0.0, ""))[0]
-            static_rest[f"ankle_{side}"] = rot_z(-sb)
-    # the trunk's child centres in its anatomical frame (no offsets yet): the lumbar only
-    first = solve_frames(geo_cs, structure, static_rest if static is not None else rest,
-                         only=("lumbar",))
-    trunk_offsets = {"trunk": _segment_points(first, geo_cs, "trunk")}
     if static is not None:
-        first = solve_frames(static, structure, static_rest, trunk_offsets)
+        trunk_offsets = static.trunk_offsets
+    else:
+        # the trunk's child centres in its anatomical frame (no offsets yet): the lumbar
+        first = solve_frames(cs, structure, rest, only=("lumbar",))
+        trunk_offsets = {"trunk": _segment_points(first, cs, "trunk")}
     frames = solve_frames(cs, structure, rest, trunk_offsets)
     offsets, points, lengths = geometry(frames, cs)
+    geo_source = "averaged over the motion"
     if static is not None:
         # Pelvis and legs from the static trial; trunk, head and arms keep the motion's
         # geometry (static trials often hold the arms abducted, which lifts the acromion
         # markers and the shoulder centres built on them).
-        s_off, s_pts, s_len = geometry(first, static)
+        s_off, s_pts, s_len = static.offsets, static.points, static.lengths
         for spec in TOPOLOGY:
             if spec.parent in _LEG_GEOMETRY and spec.name in s_off:
                 offsets[spec.name] = s_off[spec.name]
@@ -657,7 +740,8 @@ def reconstruct(
     q = joint_variables(skel, frames, cs)
 
     # Reconstruction error: forward kinematics against the measured centres.
-    fk = skel.points(q)
+    pose = skel.forward_kinematics(q)
+    fk = skel.points_of_pose(*pose)
     err: dict[str, np.ndarray] = {}
     for limb, end in LIMB_ENDS.items():
         if limb in frames.riding and limb != "head":
@@ -671,7 +755,7 @@ def reconstruct(
         if spec.name in frames.axial and frames.kinds[spec.name] == "ball":
             notes.append(f"{spec.name}: {frames.axial[spec.name]}")
     return JointAngles(t, skel, q, frames, coords, err, fk, tuple(notes), rest,
-                       trunk_offsets)
+                       trunk_offsets, pose)
 
 
 def joint_variables(skel: Skeleton, frames: SegmentFrames, cs: CentreSet) -> np.ndarray:

@@ -367,6 +367,21 @@ def choose_markerset(
     beats one that cannot; then the higher score (the fraction of the labels the set
     recognises) wins; then the one that finds more of its own landmarks.
     """
+    # Every trial of a session has the same labels: the choice is made once per label
+    # lists and version of the built-in files (scoring every set costs ~1 ms).
+    files = []
+    for name in builtin_markerset_names():
+        try:
+            st = (MARKERSET_DIR / f"{name}.toml").stat()
+            files.append((name, st.st_mtime_ns, st.st_size))
+        except OSError:
+            files.append((name, 0, 0))
+    return _choose_cached(tuple(labels), tuple(extra_labels), tuple(files))
+
+
+@functools.lru_cache(maxsize=64)
+def _choose_cached(labels: tuple[str, ...], extra_labels: tuple[str, ...],
+                   files: tuple) -> MarkerSetMatch:
     all_labels = list(labels) + [lab for lab in extra_labels if lab not in labels]
     best: tuple[tuple, MarkerSet] | None = None
     scores: dict[str, float] = {}

@@ -28,6 +28,7 @@ rotation parameters from the structure (and the rest rotations of the static tri
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -205,25 +206,66 @@ def kk_transform(gamma, b, alpha, d, theta, r) -> np.ndarray:
     return _homog(rot, p)
 
 
+def kk_constant(gamma: float, b: float, alpha: float, d: float, theta: float, r: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation ``(3, 3)`` and offset ``(3,)`` (m) of one Khalil-Kleinfinger transform
+    of scalar parameters (rad, m): :func:`kk_transform` written out for one frame.
+
+    ``Rz(gamma) Rx(alpha) Rz(theta)`` and ``b z + d Rz(gamma) x + r Rz(gamma) Rx(alpha) z``
+    from six sines and cosines: a skeleton has ~40 frames, and numpy's array machinery
+    costs ~70 us per frame on 3 x 3 matrices where this costs ~3 us.
+    """
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    ct, st = math.cos(theta), math.sin(theta)
+    # Rz(gamma) Rx(alpha): its columns a0, a1, a2
+    a0 = (cg, sg, 0.0)
+    a1 = (-sg * ca, cg * ca, sa)
+    a2 = (sg * sa, -cg * sa, ca)
+    rot = np.array([[a0[i] * ct + a1[i] * st, a1[i] * ct - a0[i] * st, a2[i]]
+                    for i in range(3)])
+    p = np.array([d * cg + r * a2[0], d * sg + r * a2[1], b + r * a2[2]])
+    return rot, p
+
+
+def kk_from_rotation(rmat: np.ndarray, p: np.ndarray
+                     ) -> tuple[float, float, float, float, float, float]:
+    """The parameters ``(gamma, b, alpha, d, theta, r)`` (rad, m) of one constant
+    transform given as its rotation ``(3, 3)`` and offset ``(3,)`` (m).
+
+    ``b, d, r`` solve ``p = b z + d a0 + r a2`` in closed form (``a0 = Rz(gamma) x`` is
+    horizontal and unit, ``a2 = Rz(gamma) Rx(alpha) z``): ``d = p . a0``, ``r`` from the
+    horizontal part at right angles to ``a0``, ``b`` the rest of the vertical part.
+    """
+    r22 = min(max(float(rmat[2][2]), -1.0), 1.0)
+    alpha = math.acos(r22)
+    p0, p1, p2 = float(p[0]), float(p[1]), float(p[2])
+    sa = math.sin(alpha)
+    if abs(sa) > 1e-9:
+        gamma = math.atan2(float(rmat[0][2]), -float(rmat[1][2]))
+        theta = math.atan2(float(rmat[2][0]), float(rmat[2][1]))
+        cg, sg = math.cos(gamma), math.sin(gamma)
+        d = p0 * cg + p1 * sg
+        r = (p0 * sg - p1 * cg) / sa
+        b = p2 - r * math.cos(alpha)
+        return gamma, b, alpha, d, theta, r
+    # z axes parallel: gamma turns x towards the offset, theta takes the rest.
+    alpha = 0.0 if rmat[2][2] > 0 else math.pi
+    horiz = math.hypot(p0, p1)
+    gamma = math.atan2(p1, p0) if horiz > 1e-12 else 0.0
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    # m = Rx(alpha)^T Rz(gamma)^T rmat: its first column's x and y
+    r00, r10, r20 = float(rmat[0][0]), float(rmat[1][0]), float(rmat[2][0])
+    m00 = cg * r00 + sg * r10
+    m10 = -ca * sg * r00 + ca * cg * r10 + sa * r20
+    return gamma, p2, alpha, horiz, math.atan2(m10, m00), 0.0
+
+
 def kk_from_transform(t: np.ndarray) -> tuple[float, float, float, float, float, float]:
     """The parameters ``(gamma, b, alpha, d, theta, r)`` of one constant transform ``(4, 4)``."""
-    rmat, p = t[:3, :3], t[:3, 3]
-    alpha = float(np.arccos(np.clip(rmat[2, 2], -1.0, 1.0)))
-    if abs(np.sin(alpha)) > 1e-9:
-        gamma = float(np.arctan2(rmat[0, 2], -rmat[1, 2]))
-        theta = float(np.arctan2(rmat[2, 0], rmat[2, 1]))
-        rg = rot_z(gamma)
-        ra = rg @ rot_x(alpha)
-        basis = np.stack([np.array([0.0, 0.0, 1.0]), rg[:, 0], ra[:, 2]], axis=1)
-        b, d, r = np.linalg.solve(basis, p)
-        return gamma, float(b), alpha, float(d), theta, float(r)
-    # z axes parallel: gamma turns x towards the offset, theta takes the rest.
-    alpha = 0.0 if rmat[2, 2] > 0 else float(np.pi)
-    horiz = np.hypot(p[0], p[1])
-    gamma = float(np.arctan2(p[1], p[0])) if horiz > 1e-12 else 0.0
-    m = rot_x(alpha).T @ rot_z(gamma).T @ rmat
-    theta = float(np.arctan2(m[1, 0], m[0, 0]))
-    return gamma, float(p[2]), alpha, float(horiz), theta, 0.0
+    t = np.asarray(t, dtype=float)
+    return kk_from_rotation(t[:3, :3], t[:3, 3])
 
 
 # Constant rotations taking z onto x and onto y: Rx(q) = P_X Rz(q) P_X^T, etc.
@@ -324,11 +366,8 @@ class Skeleton:
     @functools.cached_property
     def _constant_parts(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
         """Each DH frame's constant rotation and offset (computed once per skeleton)."""
-        out = []
-        for f in self.frames:
-            t0 = kk_transform(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)
-            out.append((t0[:3, :3], t0[:3, 3]))
-        return tuple(out)
+        return tuple(kk_constant(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)
+                     for f in self.frames)
 
     def forward_kinematics(self, q: np.ndarray) -> tuple[dict[str, np.ndarray],
                                                          dict[str, np.ndarray]]:
@@ -338,8 +377,39 @@ class Skeleton:
         its proximal joint centre (the pelvis: midway between the ASIS).  Each frame is
         ``T = T_antecedent @ KK(gamma, b, alpha, d, theta0, r0) @ Rz(q)`` (revolute) or
         ``@ Tz(q)`` (prismatic): the constant part is computed once, the variable part is
-        a column rotation -- a few array operations per DH frame for all frames at once.
+        a column rotation; the chain runs compiled, sample by sample
+        (:mod:`gaitlab.model._fk_kernel`).  The segments' arrays are views into one block.
         """
+        from gaitlab.model._fk_kernel import segment_poses
+
+        q = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=float)))
+        n = q.shape[0]
+        ante, sigma, coord, r0, p0, seg_frame, seg_off, names = self._fk_arrays
+        out_rot = np.empty((len(names), n, 3, 3))
+        out_pos = np.empty((len(names), n, 3))
+        segment_poses(q, ante, sigma, coord, r0, p0, seg_frame, seg_off, out_rot, out_pos)
+        return ({k: out_rot[i] for i, k in enumerate(names)},
+                {k: out_pos[i] for i, k in enumerate(names)})
+
+    @functools.cached_property
+    def _fk_arrays(self) -> tuple:
+        """The DH chain packed for :func:`gaitlab.model._fk_kernel.segment_poses`."""
+        ante = np.array([f.antecedent for f in self.frames], dtype=np.int64)
+        sigma = np.array([f.sigma for f in self.frames], dtype=np.int64)
+        coord = np.array([-1 if f.coordinate is None else f.coordinate for f in self.frames],
+                         dtype=np.int64)
+        parts = self._constant_parts
+        r0 = np.array([r for r, _ in parts], dtype=float).reshape(-1, 3, 3)
+        p0 = np.array([p for _, p in parts], dtype=float).reshape(-1, 3)
+        segs = [f for f in self.frames if f.segment is not None]
+        seg_frame = np.array([f.index for f in segs], dtype=np.int64)
+        seg_off = np.array([f.segment_offset for f in segs], dtype=float).reshape(-1, 3, 3)
+        return ante, sigma, coord, r0, p0, seg_frame, seg_off, tuple(f.segment for f in segs)
+
+    def forward_kinematics_numpy(self, q: np.ndarray) -> tuple[dict[str, np.ndarray],
+                                                                dict[str, np.ndarray]]:
+        """:meth:`forward_kinematics` by numpy array operations, one DH frame at a time
+        (the reference the compiled chain is checked against)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         n = q.shape[0]
         rot_w, pos_w = self.frame_transforms(q)
@@ -391,7 +461,12 @@ class Skeleton:
 
     def points(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """Every segment's named points in lab axes, ``name -> (n, 3)``."""
-        rots, origins = self.forward_kinematics(q)
+        return self.points_of_pose(*self.forward_kinematics(q))
+
+    def points_of_pose(self, rots: dict[str, np.ndarray], origins: dict[str, np.ndarray]
+                       ) -> dict[str, np.ndarray]:
+        """:meth:`points` from the segments' rotations and origins (m) already computed
+        by :meth:`forward_kinematics`."""
         out: dict[str, np.ndarray] = {}
         for seg, pts in self.end_points.items():
             for name, loc in pts.items():
@@ -436,9 +511,10 @@ def build_skeleton(
     coords: list[str] = []
     last: dict[str, tuple[int, np.ndarray]] = {}  # segment -> (frame index, offset C)
 
-    def add(ante: int, pre: np.ndarray, sigma: int, joint: str, coord: str | None,
-            segment: str | None = None, seg_off: np.ndarray | None = None) -> int:
-        g, b, a, d, th, r = kk_from_transform(pre)
+    def add(ante: int, pre: tuple[np.ndarray, np.ndarray], sigma: int, joint: str,
+            coord: str | None, segment: str | None = None,
+            seg_off: np.ndarray | None = None) -> int:
+        g, b, a, d, th, r = kk_from_rotation(*pre)
         ci = None
         if coord is not None:
             ci = len(coords)
@@ -449,20 +525,23 @@ def build_skeleton(
 
     eye = np.eye(3)
     zero = np.zeros(3)
+    # (rotation, offset) of each constant step: a rigid transform without the 4 x 4
+    z_to_x, x_to_y = (_P_X, zero), (_P_X.T @ _P_Y, zero)
     for j in joints:
         if j.kind == "free":
             names = j.coordinates
-            k = add(-1, _homog(_P_X, zero), 1, j.name, names[3])
-            k = add(k, _homog(_P_X.T @ _P_Y, zero), 1, j.name, names[4])
-            k = add(k, _homog(_P_Y.T, zero), 1, j.name, names[5])
-            k = add(k, _homog(OPENSIM_GROUND, zero), 0, j.name, names[0])
-            k = add(k, _homog(_P_X, zero), 0, j.name, names[1])
-            k = add(k, _homog(_P_X.T @ _P_Y, zero), 0, j.name, names[2], j.child, _P_Y.T)
+            k = add(-1, z_to_x, 1, j.name, names[3])
+            k = add(k, x_to_y, 1, j.name, names[4])
+            k = add(k, (_P_Y.T, zero), 1, j.name, names[5])
+            k = add(k, (OPENSIM_GROUND, zero), 0, j.name, names[0])
+            k = add(k, z_to_x, 0, j.name, names[1])
+            k = add(k, x_to_y, 0, j.name, names[2], j.child, _P_Y.T)
             last[j.child] = (k, _P_Y.T)
             continue
         ante, c_parent = last[j.parent]
-        # The joint's rest frame seen from the parent's last DH frame F (A_parent = F C).
-        base = _homog(c_parent, c_parent @ j.offset) @ _homog(j.rest, zero)
+        # The joint's rest frame seen from the parent's last DH frame F (A_parent = F C):
+        # the offset C o, then C's rotation followed by the rest rotation.
+        base = (c_parent @ j.rest, c_parent @ j.offset)
         if j.kind == "fixed":
             k = add(ante, base, 2, j.name, None, j.child, eye)
             last[j.child] = (k, eye)
@@ -471,9 +550,8 @@ def build_skeleton(
             last[j.child] = (k, eye)
         else:  # ball
             k = add(ante, base, 0, j.name, j.coordinates[0])
-            k = add(k, _homog(_P_X, zero), 0, j.name, j.coordinates[1])
-            k = add(k, _homog(_P_X.T @ _P_Y, zero), 0, j.name, j.coordinates[2], j.child,
-                    _P_Y.T)
+            k = add(k, z_to_x, 0, j.name, j.coordinates[1])
+            k = add(k, x_to_y, 0, j.name, j.coordinates[2], j.child, _P_Y.T)
             last[j.child] = (k, _P_Y.T)
     return Skeleton(structure, tuple(joints), tuple(frames), tuple(coords), end_points,
                     lengths, geometry_source, tuple(notes))

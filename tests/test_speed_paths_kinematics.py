@@ -1,0 +1,190 @@
+"""The faster paths of reading, kinematics and forward kinematics against what they
+replace: the compiled DH chain against its Python source and the numpy chain, the
+scalar Khalil-Kleinfinger constants against the array ones, the lab-frame percentile
+against numpy's, the batched segment means and derivatives against one call each."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaitlab.analysis import analyze as A
+from gaitlab.capture import lab_frame as LF
+from gaitlab.kinematics import derivatives
+from gaitlab.kinematics import joint_angles as J
+from gaitlab.model import markersets
+from gaitlab.model._fk_kernel import segment_poses
+from gaitlab.model.skeleton import kk_constant, kk_from_rotation, kk_transform, rot_x, rot_z
+
+
+def _random_rotations(rng, k):
+    a = rng.normal(size=(k, 3, 3))
+    q, r = np.linalg.qr(a)
+    return q * np.sign(np.linalg.det(q))[:, None, None]
+
+
+def _chain(rng, nf=12, nd=8, n=40):
+    ante = np.array([-1] + [int(rng.integers(-1, i)) for i in range(1, nf)], dtype=np.int64)
+    sigma = rng.integers(0, 3, nf).astype(np.int64)
+    coord = np.array([int(rng.integers(0, nd)) if s < 2 else -1 for s in sigma],
+                     dtype=np.int64)
+    r0 = _random_rotations(rng, nf)
+    p0 = rng.normal(size=(nf, 3))
+    seg_frame = np.array(sorted(rng.choice(nf, 5, replace=False)), dtype=np.int64)
+    seg_off = _random_rotations(rng, 5)
+    q = rng.normal(size=(n, nd))
+    q[3, 2] = np.nan
+    return q, ante, sigma, coord, r0, p0, seg_frame, seg_off
+
+
+def test_fk_kernel_equals_its_python_source():
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        args = _chain(rng)
+        n, s = args[0].shape[0], args[6].shape[0]
+        out_c = (np.empty((s, n, 3, 3)), np.empty((s, n, 3)))
+        out_p = (np.empty((s, n, 3, 3)), np.empty((s, n, 3)))
+        segment_poses(*args, *out_c)
+        segment_poses.py_func(*args, *out_p)
+        for a, b in zip(out_c, out_p, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+@pytest.fixture(scope="module")
+def walk(shared_data):
+    d = shared_data / "opensim-gait2354"
+    if not (d / "subject01_walk1.trc").is_file():
+        pytest.skip("subject01 files not in the shared data")
+    from gaitlab.jobs import run_job
+
+    settings = A.AnalysisSettings(static=d / "subject01_static.trc", dynamics=False,
+                                  plots=False)
+    return run_job(A.analyze(d / "subject01_walk1.trc", settings))
+
+
+def test_forward_kinematics_compiled_matches_numpy(walk):
+    for res in (walk.angles, walk.other_angles):
+        sk, q = res.skeleton, res.q
+        (ra, oa), (rb, ob) = sk.forward_kinematics(q), sk.forward_kinematics_numpy(q)
+        assert ra.keys() == rb.keys()
+        for k in ra:
+            np.testing.assert_allclose(ra[k], rb[k], rtol=0, atol=1e-14)
+            np.testing.assert_allclose(oa[k], ob[k], rtol=0, atol=1e-14)
+        # the pose kept by the reconstruction is the skeleton's forward kinematics
+        for k in ra:
+            np.testing.assert_array_equal(res.pose[0][k], ra[k])
+
+
+def test_kk_constants_scalar_match_arrays():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        g, a, th = rng.uniform(-np.pi, np.pi, 3)
+        b, d, r = rng.normal(size=3)
+        rot, p = kk_constant(g, b, a, d, th, r)
+        t = kk_transform(g, b, a, d, th, r)
+        np.testing.assert_allclose(rot, t[:3, :3], atol=1e-15)
+        np.testing.assert_allclose(p, t[:3, 3], atol=1e-14)
+        # and back: the parameters reproduce the transform (generic and parallel z)
+        params = kk_from_rotation(rot, p)
+        np.testing.assert_allclose(kk_transform(*params), t, atol=1e-12)
+    for alpha in (0.0, np.pi):
+        rot = rot_z(0.4) @ rot_x(alpha) @ rot_z(-1.1)
+        p = np.array([0.1, -0.2, 0.3])
+        params = kk_from_rotation(rot, p)
+        t = kk_transform(*params)
+        np.testing.assert_allclose(t[:3, :3], rot, atol=1e-12)
+        np.testing.assert_allclose(t[:3, 3], p, atol=1e-12)
+
+
+def test_lab_frame_percentile_matches_numpy():
+    rng = np.random.default_rng(7)
+    for _ in range(3000):
+        n, k = int(rng.integers(1, 60)), int(rng.integers(1, 10))
+        a = rng.normal(size=(n, k)) * 10 ** rng.uniform(-3, 3)
+        a[rng.random((n, k)) < rng.uniform(0, 0.9)] = np.nan
+        if rng.random() < 0.1:
+            a[:, 0] = np.nan
+        q = float(rng.choice([2, 5, 10, 95, 98, rng.uniform(0, 100)]))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ref = np.nanpercentile(a, q, axis=0)
+        np.testing.assert_array_equal(LF._nanpercentile(a, q), ref)
+
+
+def test_label_groups_cached_equal_fresh():
+    labels = ("RASI", "LASI", "RPSI", "LPSI", "R.Heel", "LTOE", "C7", "STRN", "V.Sacral")
+    fresh = {g: list(v) for g, v in LF._label_groups.__wrapped__(labels).items()}
+    assert LF.label_groups(labels) == fresh
+    got = LF.label_groups(list(labels))
+    got["foot"].append(99)  # a caller's copy: the cache is not changed
+    assert LF.label_groups(labels) == fresh
+
+
+def test_markerset_choice_cached_equal_fresh(walk):
+    d = Path(walk.source).parent
+    from gaitlab.io import read_capture
+
+    lab = read_capture(d / "subject01_walk1.trc").markers.labels
+    a = markersets.choose_markerset(lab)
+    markersets._choose_cached.cache_clear()
+    b = markersets.choose_markerset(lab)
+    assert a.markerset == b.markerset and a.score == b.score and a.how == b.how
+
+
+def test_geometry_batched_means_equal_single(walk):
+    cs, frames = walk.centres, walk.angles.frames
+    offsets, points, lengths = J.geometry(frames, cs)
+    with np.errstate(invalid="ignore"):
+        for spec in J.TOPOLOGY:
+            if spec.centre in cs.centres:
+                one = J._local_mean(frames.rotation[spec.parent], frames.origin[spec.parent],
+                                    cs.centres[spec.centre])
+                np.testing.assert_array_equal(offsets[spec.name], one)
+            if spec.distal and spec.distal in cs.centres and spec.centre in cs.centres:
+                one = float(np.nanmean(np.linalg.norm(
+                    cs.centres[spec.distal] - cs.centres[spec.centre], axis=1)))
+                assert lengths[spec.child] == one
+    rng = np.random.default_rng(2)
+    rot = _random_rotations(rng, 50)
+    org = rng.normal(size=(50, 3))
+    pts = [rng.normal(size=(50, 3)) for _ in range(4)]
+    pts[1][[3, 7]] = np.nan
+    pts[2][:] = np.nan
+    for batched, p in zip(J._local_means(rot, org, pts), pts, strict=True):
+        np.testing.assert_array_equal(batched, J._local_mean(rot, org, p))
+
+
+def test_stacked_derivatives_equal_per_segment(walk):
+    rots, rate = walk.segment_rotation, walk.rate_hz
+    stacked = derivatives.angular_velocity_stacked(np.stack(list(rots.values()), axis=1),
+                                                   rate)
+    for i, r in enumerate(rots.values()):
+        np.testing.assert_allclose(stacked[:, i], derivatives.angular_velocity(r, rate),
+                                   rtol=0, atol=1e-13)
+    # the analysis' segment derivatives: each segment as its own calls gave it
+    from gaitlab.kinematics.filtering import lowpass
+
+    for sm in walk.body.segments:
+        com = walk.segment_com[sm.name]
+        v, a = derivatives.velocity_acceleration(com, rate)
+        np.testing.assert_array_equal(walk.segment_com_velocity[sm.name], v)
+        a = lowpass(a, rate, walk.settings.cutoff_hz)[0]
+        np.testing.assert_allclose(walk.segment_com_acceleration[sm.name], a, rtol=1e-12,
+                                   atol=1e-12)
+    coords = walk.coordinates
+    for k, x in coords.items():
+        np.testing.assert_array_equal(walk.velocities[k], derivatives.derivative(x, rate))
+
+
+def test_error_statistics_stacked_equal_per_limb(walk):
+    for ja in (walk.angles, walk.other_angles):
+        with np.errstate(invalid="ignore"):
+            mean = {k: float(np.nanmean(v) * 100.0) for k, v in ja.error_m.items()
+                    if np.isfinite(v).any()}
+            peak = {k: float(np.nanmax(v) * 100.0) for k, v in ja.error_m.items()
+                    if np.isfinite(v).any()}
+        assert ja.error_cm() == mean and list(ja.error_cm()) == list(mean)
+        assert ja.error_max_cm() == peak
