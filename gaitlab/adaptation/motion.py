@@ -15,10 +15,11 @@ Z up), plus what an adaptation needs to keep the feet on the ground:
   motion can be exported as a C3D that ``gaitlab analyze`` reads back.
 
 Every quantity the dynamics needs (:meth:`Motion.body_motion`) comes from the skeleton's
-forward kinematics and the same derivatives as :func:`gaitlab.analysis.analyze.analyze`
-(central differences), so a motion built from an analysis gives exactly the analysis's
-segment kinematics.  The foot landmarks are the skeleton's (forward kinematics), not the
-markers' centres: an adapted motion has no markers of its own.
+forward kinematics and the analysis's own segment derivatives
+(:func:`gaitlab.kinematics.segment_derivatives.segment_derivatives`), so a motion built
+from an analysis gives exactly the analysis's segment kinematics.  The foot landmarks are
+the skeleton's (forward kinematics), not the markers' centres: an adapted motion has no
+markers of its own.
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ from gaitlab.dynamics.body_motion import BodyMotion, FootContactPoints, SegmentM
 from gaitlab.dynamics.support import SupportParameters, SupportPhases, detect_support
 from gaitlab.errors import ParameterError
 from gaitlab.kinematics import derivatives
-from gaitlab.kinematics.filtering import lowpass
 from gaitlab.kinematics.joint_angles import opensim_coordinates
+from gaitlab.kinematics.segment_derivatives import segment_derivatives
 from gaitlab.model.body_model import BodyModel, build_body_model
 from gaitlab.model.skeleton import TOPOLOGY, Skeleton
 
@@ -165,23 +166,9 @@ class Motion:
         rots, origins = self.poses
         rate = self.rate_hz
         segs = self.body.segments
-        com = {sm.name: origins[sm.name] + np.einsum("nij,j->ni", rots[sm.name], sm.com_local)
-               for sm in segs}
-        vel, acc, omega, domega = {}, {}, {}, {}
-        for sm in segs:
-            vel[sm.name], acc[sm.name] = derivatives.velocity_acceleration(com[sm.name], rate)
-            omega[sm.name] = derivatives.angular_velocity(rots[sm.name], rate)
-            domega[sm.name] = derivatives.derivative(omega[sm.name], rate)
-        if self.cutoff_hz is not None:
-            # as the analysis: differencing twice amplifies what the marker filter leaves
-            # above its cutoff, so the accelerations are low-passed again (all at once)
-            names = [sm.name for sm in segs]
-            stacked = np.concatenate([acc[k] for k in names] + [domega[k] for k in names], 1)
-            filtered = lowpass(stacked, rate, self.cutoff_hz)[0]
-            for i, k in enumerate(names):
-                acc[k] = filtered[:, 3 * i:3 * i + 3]
-                j = 3 * (len(names) + i)
-                domega[k] = filtered[:, j:j + 3]
+        # the analysis' own segment kinematics: an unchanged motion gives its numbers
+        com, vel, acc, omega, domega = segment_derivatives(self.body, rots, origins, rate,
+                                                           self.cutoff_hz)
         motion_segs = tuple(SegmentMotion(
             name=sm.name, parent=sm.parent, kind=sm.kind, mass_kg=sm.mass_kg,
             inertia_local=sm.inertia_local, rotation=rots[sm.name], com=com[sm.name],
