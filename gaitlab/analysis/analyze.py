@@ -23,7 +23,7 @@ gender, static calibration, joint widths) is listed in ``model.json["assumptions
 from __future__ import annotations
 
 import time as time_module
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -189,7 +189,9 @@ class AnalysisSettings:
     def to_dict(self) -> dict[str, Any]:
         """The settings as model.json records them: a calibration as its static trial's
         path (the same record as with ``static``), ``outputs`` only when not all."""
-        d = asdict(replace(self, static=None, calibration=None))
+        # (the fields are plain values: asdict's recursive deep copy is not needed)
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["static"] = d["calibration"] = None
         if isinstance(self.static, Capture):
             d["static"] = self.static.metadata.source_path
         elif self.static is not None:

@@ -37,6 +37,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from gaitlab.capture import _lab_kernels as K
 from gaitlab.capture.model import AXIS_NAMES, Capture, ForcePlate, LabFrame
 from gaitlab.errors import ParameterError
 
@@ -96,6 +97,15 @@ def _nanmedian(a: np.ndarray, axis: int) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.ndim < 2 or a.shape[axis] >= 600:
         return _quiet(np.nanmedian, a, axis=axis)
+    moved = np.moveaxis(a, axis, -1)
+    lanes = np.sort(moved, axis=-1).reshape(-1, moved.shape[-1])
+    out = K.median_lanes(lanes).reshape(moved.shape[:-1])
+    return out[()] if out.ndim == 0 else out
+
+
+def _nanmedian_numpy(a: np.ndarray, axis: int) -> np.ndarray:
+    """What :func:`_nanmedian` computes, in numpy (the compiled kernel's reference)."""
+    a = np.asarray(a, dtype=float)
     s = np.sort(np.moveaxis(a, axis, -1), axis=-1)
     count = s.shape[-1] - np.count_nonzero(np.isnan(s), axis=-1)
     lo = np.take_along_axis(s, np.maximum((count - 1) // 2, 0)[..., None], axis=-1)[..., 0]
@@ -121,16 +131,7 @@ def _nanpercentile(a: np.ndarray, q: float) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.ndim != 2 or a.shape[0] < 2 or a.shape[1] == 0:
         return _quiet(np.nanpercentile, a, q, axis=0)
-    srt = np.sort(a, axis=0)
-    count = a.shape[0] - np.count_nonzero(np.isnan(a), axis=0)
-    virtual = (count - 1) * (float(q) / 100)
-    k = np.clip(np.floor(virtual).astype(np.intp), 0, a.shape[0] - 2)
-    cols = np.arange(a.shape[1])
-    lo, hi = srt[k, cols], srt[k + 1, cols]
-    t = virtual - k
-    with np.errstate(invalid="ignore"):
-        diff = hi - lo
-        out = np.where(t >= 0.5, hi - diff * (1 - t), lo + diff * t)
+    out, count = K.percentile_columns(np.sort(a, axis=0), float(q))
     for j in np.flatnonzero(count < 2):
         out[j] = _quiet(np.nanpercentile, a[:, j], q)
     return out
@@ -188,7 +189,8 @@ def _group_mean(pos: np.ndarray, idx: list[int]) -> np.ndarray:
     """Per-frame mean of a marker group, ``(n_frames, 3)``, NaN where none is seen."""
     if not idx:
         return np.full((pos.shape[0], 3), np.nan)
-    return _quiet(np.nanmean, pos[:, idx, :], axis=1)
+    # np.nanmean(pos[:, idx, :], axis=1), compiled (the same sums)
+    return K.group_mean(pos, np.asarray(idx, dtype=np.int64))
 
 
 def _median_offset(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -201,7 +203,13 @@ def _plate_up_vector(plates: tuple[ForcePlate, ...]) -> np.ndarray | None:
     """Summed impulse of the loaded samples of all plates, N·s (reaction on the body)."""
     total = np.zeros(3)
     for p in plates:
-        f = p.force
+        f = np.asarray(p.force, dtype=float)
+        if f.ndim == 2 and f.shape[1] == 3:
+            # f[loaded].sum(axis=0), compiled (the same sum)
+            s, any_loaded = K.loaded_sum(f, float(p.threshold_n))
+            if any_loaded:
+                total += s / p.rate_hz
+            continue
         loaded = np.linalg.norm(f, axis=1) > p.threshold_n
         loaded &= np.all(np.isfinite(f), axis=1)
         if loaded.any():
@@ -257,8 +265,8 @@ class _Motion:
         # Strided first: the gap marking below is per sample, so it need not see the rest.
         pos = np.array(positions[::stride], dtype=float)
         # An exact (0, 0, 0) sample is a gap some writers use instead of NaN.
-        pos[np.all(pos == 0.0, axis=2)] = np.nan
-        pos[~np.all(np.isfinite(pos), axis=2)] = np.nan
+        # (and so is any non-finite one): compiled, in place
+        K.mark_gaps(pos)
         self.dt = stride / rate_hz
         valid = np.mean(np.isfinite(pos[..., 0]), axis=0) if pos.shape[0] else np.zeros(0)
         keep = valid >= _MIN_VALID
@@ -267,7 +275,8 @@ class _Motion:
         self.use = keep
         if not keep.any():
             return  # nothing seen: the caller falls back on the plates
-        std = np.nanmax(np.nan_to_num(_quiet(np.nanstd, pos, axis=0), nan=0.0), axis=1)
+        # np.nanmax(np.nan_to_num(np.nanstd(pos, axis=0), nan=0.0), axis=1), compiled
+        std = K.marker_std_max(pos)
         moving = keep & (std > _STATIC_STD_M)
         # Fixed lab markers would pull the body velocity to zero: drop them when the body
         # moves (in a static trial every marker sways by millimetres: keep them all).
@@ -276,12 +285,12 @@ class _Motion:
         self.pos = pos
         self.n_frames = pos.shape[0]
         self.duration = max(self.n_frames - 1, 0) * self.dt
-        used = pos[:, self.use, :]
         # Swing: each marker's sd about its own ~2 s moving mean, (m, 3).  Feet and hands
         # swing by decimetres, the trunk and pelvis by centimetres, whatever the travel.
         window = max(3, min(self.n_frames, int(round(2.0 / self.dt))))
-        resid = pos - _moving_mean(pos, window)
-        self.swing = np.nan_to_num(np.sqrt(_quiet(np.nanmean, resid**2, axis=0)))
+        # np.nan_to_num(np.sqrt(np.nanmean((pos - _moving_mean(pos, window))**2, axis=0))),
+        # compiled
+        self.swing = K.swing(pos, window)
         if self.n_frames >= 2:
             # The body's velocity: median over its calmer half (the trunk and pelvis, not
             # the stepping legs, whose median would bias it), integrated to a displacement.
@@ -296,7 +305,7 @@ class _Motion:
             self.body_vel = np.zeros((0, 3))
             self.body = np.zeros((self.n_frames, 3))
         self.net = self.body[-1] - self.body[0] if self.n_frames else np.zeros(3)
-        spread = _quiet(np.nanmax, used, axis=1) - _quiet(np.nanmin, used, axis=1)
+        spread = K.spread(pos, self.use)  # nanmax - nanmin of ``used`` over its markers
         self.spread_p10 = np.nan_to_num(_nanpercentile(spread, 10))
         # (the body's path is finite: numpy's percentile, without its ~0.1 ms a call)
         self.travel = _nanpercentile(self.body, 98) - _nanpercentile(self.body, 2)

@@ -126,10 +126,20 @@ def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4) -> 
         return x.copy()
     sos = butterworth_sos(order, cutoff_hz / (0.5 * rate_hz))
     bad = ~np.isfinite(x)
-    xf = fill_nan(x) if bad.any() else x
-    still_bad = ~np.isfinite(xf)
-    xf = np.where(still_bad, 0.0, xf)
-    y = _filtfilt_odd(sos, xf, min(x.shape[0] - 1, 3 * 6 * order))
+    if bad.any():
+        xf = fill_nan(x)
+        xf = np.where(~np.isfinite(xf), 0.0, xf)
+    else:
+        xf = x  # (every sample finite: nothing to fill or zero)
+    edge = min(x.shape[0] - 1, 3 * 6 * order)
+    if edge >= 1 and x.size:
+        # compiled: _filtfilt_odd's steps on the columns side by side (the same values)
+        shape = x.shape
+        y = _filtfilt_columns(sos, _zi_for(sos),
+                              np.ascontiguousarray(xf.reshape(shape[0], -1)), edge)
+        y = y.reshape(shape)
+    else:
+        y = _filtfilt_odd(sos, xf, edge)
     y[bad] = np.nan
     return y
 
@@ -255,6 +265,32 @@ def _filtfilt_gradient(sos, zi, x, edge, dt):  # pragma: no cover - compiled
     return y, dy
 
 
+@njit(cache=True, error_model="numpy")
+def _filtfilt_columns(sos, zi, x, edge):  # pragma: no cover - compiled
+    """Per column of ``x`` ``(n, k)``: :func:`_filtfilt_odd` (odd extension by ``edge``
+    samples, forwards and backwards from the steady state scaled by the end sample) --
+    the first half of :func:`_filtfilt_gradient`, the same operations."""
+    n, k = x.shape
+    m = n + 2 * edge
+    ns = zi.shape[0]
+    work = np.empty((m, k))
+    for j in range(edge):
+        for c in range(k):
+            work[j, c] = 2 * x[0, c] - x[edge - j, c]
+            work[edge + n + j, c] = 2 * x[n - 1, c] - x[n - 2 - j, c]
+    work[edge:edge + n] = x
+    z = np.empty((k, ns, 2))
+    for _ in range(2):  # forwards, then backwards over the reversed output
+        for c in range(k):
+            v0 = work[0, c]
+            for s in range(ns):
+                z[c, s, 0] = zi[s, 0] * v0
+                z[c, s, 1] = zi[s, 1] * v0
+        _sosfilt_columns(sos, work, z)
+        work = work[::-1].copy()
+    return work[edge:edge + n].copy()
+
+
 def _zi_for(sos: np.ndarray) -> np.ndarray:
     """``sosfilt_zi(sos)``, cached by the design's bytes (it solves a linear system per
     section, ~0.5 ms, and the dynamics ask for the same few designs)."""
@@ -302,11 +338,61 @@ def resample(
     outside = (times < src_t[0] - tol) | (times > src_t[-1] + tol)
     tq = np.clip(times, src_t[0], src_t[-1])
     flat = v.reshape(v.shape[0], -1)
-    out = np.empty((len(times), flat.shape[1]))
-    for j in range(flat.shape[1]):  # columns, not frames
-        out[:, j] = np.interp(tq, src_t, flat[:, j])
+    if flat.shape[0] >= 2 and np.all(np.diff(src_t) > 0):
+        # compiled: np.interp of every column at once (numpy's own rule, the same values)
+        out = _interp_columns(np.ascontiguousarray(tq), src_t, np.ascontiguousarray(flat))
+    else:
+        out = np.empty((len(times), flat.shape[1]))
+        for j in range(flat.shape[1]):  # columns, not frames
+            out[:, j] = np.interp(tq, src_t, flat[:, j])
     out[outside] = np.nan
     return out.reshape((len(times),) + v.shape[1:])
+
+
+@njit(cache=True, error_model="numpy")
+def _interp_columns(x, xp, fp):  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp[:, c])`` for every column ``c`` of ``fp`` ``(m, k)``
+    (``xp`` strictly increasing, ``m >= 2``): numpy's rule (``arr_interp``) -- the
+    interval ``xp[j] <= x < xp[j + 1]``, ``fp[j]`` at a sample time and at the last one,
+    the end values outside, else ``slope * (x - xp[j]) + fp[j]`` with ``slope = (fp[j +
+    1] - fp[j]) / (xp[j + 1] - xp[j])`` (and numpy's fallbacks where that is NaN)."""
+    n, m, k = x.shape[0], xp.shape[0], fp.shape[1]
+    out = np.empty((n, k))
+    for i in range(n):
+        xv = x[i]
+        if np.isnan(xv):
+            for c in range(k):
+                out[i, c] = xv
+            continue
+        if xv < xp[0]:
+            for c in range(k):
+                out[i, c] = fp[0, c]
+            continue
+        if xv >= xp[m - 1]:
+            for c in range(k):
+                out[i, c] = fp[m - 1, c]
+            continue
+        lo, hi = 0, m - 1  # xp[lo] <= xv < xp[hi]
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if xp[mid] <= xv:
+                lo = mid
+            else:
+                hi = mid
+        j = lo
+        if xp[j] == xv:
+            for c in range(k):
+                out[i, c] = fp[j, c]
+            continue
+        for c in range(k):
+            slope = (fp[j + 1, c] - fp[j, c]) / (xp[j + 1] - xp[j])
+            r = slope * (xv - xp[j]) + fp[j, c]
+            if np.isnan(r):
+                r = slope * (xv - xp[j + 1]) + fp[j + 1, c]
+                if np.isnan(r) and fp[j, c] == fp[j + 1, c]:
+                    r = fp[j, c]
+            out[i, c] = r
+    return out
 
 
 def nanpercentile(x: np.ndarray, q: float) -> float:

@@ -33,10 +33,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from gaitlab.capture.model import ForcePlate
 from gaitlab.dynamics._signal import resample, runs
-from gaitlab.dynamics.body_motion import BodyMotion, cross
+from gaitlab.dynamics.body_motion import BodyMotion, cross, float_tuple, nan_to_num_scalar
 from gaitlab.dynamics.newton_euler import JointLoads, inverse_dynamics
 from gaitlab.dynamics.support import SIDES
 from gaitlab.dynamics.wrench import GroundReaction
@@ -134,8 +135,31 @@ def _plate_point(plate: ForcePlate) -> np.ndarray:
     if np.isfinite(c).all():
         return c.mean(axis=0)
     cop = np.asarray(plate.cop, float)
+    if cop.ndim == 2 and cop.shape[1] == 3:
+        # compiled: np.nanmean(cop[good], axis=0) of the finite rows (the same sums)
+        mean, count = _finite_row_mean(cop)
+        return mean if count else np.zeros(3)
     good = np.isfinite(cop).all(axis=1)
     return np.nanmean(cop[good], axis=0) if good.any() else np.zeros(3)
+
+
+@njit(cache=True, error_model="numpy")
+def _finite_row_mean(x):  # pragma: no cover - compiled
+    """The mean of the rows of ``x`` ``(n, 3)`` that are finite and their count: the
+    rows added one after the other, divided by the count (numpy's mean over rows)."""
+    out = np.zeros(3)
+    c = 0
+    for t in range(x.shape[0]):
+        a, b, d = x[t, 0], x[t, 1], x[t, 2]
+        if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(d)):
+            continue
+        out[0] += a  # from 0.0, as numpy's sums
+        out[1] += b
+        out[2] += d
+        c += 1
+    if c:
+        out /= c
+    return out, c
 
 
 def _surface_z(plate: ForcePlate) -> float:
@@ -155,16 +179,13 @@ def resample_plate(
     cop = np.asarray(plate.cop, float)
     free = np.asarray(plate.free_moment, float)
     point = _plate_point(plate)
-    with np.errstate(invalid="ignore"):
-        loaded = np.isfinite(cop).all(axis=1) & np.isfinite(f).all(axis=1) & (
-            f[:, 2] > plate.threshold_n)
-    # Unloaded samples are plate noise: no force, no moment (the CoP is undefined there).
-    f = np.where(loaded[:, None], f, 0.0)
-    m = np.where(loaded[:, None], cross(np.nan_to_num(cop - point), f) + np.nan_to_num(free),
-                 0.0)
+    if f.ndim == 2 and f.shape[1] == 3 and cop.shape == f.shape and free.shape == f.shape:
+        both_in, _ = _plate_wrench(f, cop, free, point, float(plate.threshold_n))
+    else:
+        both_in, _ = _plate_wrench_numpy(f, cop, free, point, plate.threshold_n)
     nyquist_cut = 0.4 * kinematics_rate_hz
     fc = nyquist_cut if cutoff_hz is None else min(cutoff_hz, nyquist_cut)
-    both = resample(np.concatenate([f, m], axis=1), plate.rate_hz, plate.start_time_s, times, fc)
+    both = resample(both_in, plate.rate_hz, plate.start_time_s, times, fc)
     fr, mr = both[:, :3], both[:, 3:]
     with np.errstate(invalid="ignore"):
         on = np.isfinite(fr[:, 2]) & (fr[:, 2] > plate.threshold_n)
@@ -178,6 +199,46 @@ def resample_plate(
                           on, z, cop_k)
 
 
+def _plate_wrench_numpy(f, cop, free, point, threshold_n):
+    """The loaded samples and the wrench ``[force, moment about point]`` ``(n, 6)``
+    that :func:`resample_plate` filters (what :func:`_plate_wrench` compiles)."""
+    with np.errstate(invalid="ignore"):
+        loaded = np.isfinite(cop).all(axis=1) & np.isfinite(f).all(axis=1) & (
+            f[:, 2] > threshold_n)
+    # Unloaded samples are plate noise: no force, no moment (the CoP is undefined there).
+    f = np.where(loaded[:, None], f, 0.0)
+    m = np.where(loaded[:, None], cross(np.nan_to_num(cop - point), f) + np.nan_to_num(free),
+                 0.0)
+    return np.concatenate([f, m], axis=1), loaded
+
+
+@njit(cache=True, error_model="numpy")
+def _plate_wrench(f, cop, free, point, threshold):  # pragma: no cover - compiled
+    """:func:`_plate_wrench_numpy` sample by sample: the same operations, the same
+    values."""
+    n = f.shape[0]
+    out = np.zeros((n, 6))
+    loaded = np.zeros(n, dtype=np.bool_)
+    for t in range(n):
+        ok = f[t, 2] > threshold
+        for i in range(3):
+            ok = ok and np.isfinite(cop[t, i]) and np.isfinite(f[t, i])
+        if not ok:
+            continue  # zero force, zero moment
+        loaded[t] = True
+        a0 = nan_to_num_scalar(cop[t, 0] - point[0])
+        a1 = nan_to_num_scalar(cop[t, 1] - point[1])
+        a2 = nan_to_num_scalar(cop[t, 2] - point[2])
+        b0, b1, b2 = f[t, 0], f[t, 1], f[t, 2]
+        out[t, 0] = b0
+        out[t, 1] = b1
+        out[t, 2] = b2
+        out[t, 3] = (a1 * b2 - a2 * b1) + nan_to_num_scalar(free[t, 0])
+        out[t, 4] = (a2 * b0 - a0 * b2) + nan_to_num_scalar(free[t, 1])
+        out[t, 5] = (a0 * b1 - a1 * b0) + nan_to_num_scalar(free[t, 2])
+    return out, loaded
+
+
 def _foot_distance(body: BodyMotion, side: str, cop: np.ndarray, frames: slice) -> np.ndarray:
     """Horizontal distance (m) from each CoP to the nearest landmark of a foot, over
     ``frames`` (``cop`` holds those frames only)."""
@@ -186,6 +247,43 @@ def _foot_distance(body: BodyMotion, side: str, cop: np.ndarray, frames: slice) 
     d = np.linalg.norm(pts[:, :, :2] - cop[:, None, :2], axis=2)
     with np.errstate(invalid="ignore"):
         return np.nanmin(np.where(np.isfinite(d), d, np.inf), axis=1)
+
+
+def _median_foot_distance(body: BodyMotion, side: str, cop: np.ndarray, s0: int,
+                          e0: int) -> float:
+    """``np.nanmedian(_foot_distance(body, side, cop, slice(s0, e0)))``, compiled."""
+    pts = float_tuple(body.feet[side].points.values())
+    if (not pts or any(p.ndim != 2 or p.shape[1] != 3 for p in pts) or cop.ndim != 2
+            or cop.shape[1] < 2):
+        return float(np.nanmedian(_foot_distance(body, side, cop, slice(s0, e0))))
+    return float(_median_distance_kernel(pts, np.ascontiguousarray(cop, dtype=float), s0,
+                                         e0))
+
+
+@njit(cache=True, error_model="numpy")
+def _median_distance_kernel(pts, cop, s0, e0):  # pragma: no cover - compiled
+    """Per frame ``s0 + t`` the smallest horizontal distance from ``cop[t]`` to the
+    landmarks ``pts`` (each ``(n, 3)``; a non-finite distance counts as infinite), and
+    the median of those: :func:`_foot_distance` and ``np.nanmedian`` (the middle value
+    or the mean of the middle two), the same values."""
+    m = e0 - s0
+    d = np.empty(m)
+    for t in range(m):
+        best = np.inf
+        cx, cy = cop[t, 0], cop[t, 1]
+        for p in pts:
+            dx = p[s0 + t, 0] - cx
+            dy = p[s0 + t, 1] - cy
+            v = np.sqrt(dx * dx + dy * dy)
+            if np.isfinite(v) and v < best:
+                best = v
+        d[t] = best
+    if m == 0:
+        return np.nan
+    s = np.sort(d)
+    if m % 2 == 1:
+        return s[m // 2]
+    return (s[m // 2 - 1] + s[m // 2]) / 2
 
 
 def plates_to_feet(
@@ -213,13 +311,13 @@ def plates_to_feet(
             t0, t1 = float(times[s0]), float(times[e0 - 1])
             if rp.foot in SIDES:
                 side, by = rp.foot, "file"
-                dist = float(np.nanmedian(_foot_distance(body, side, rp.cop[sl], sl))) \
+                dist = _median_foot_distance(body, side, rp.cop[sl], s0, e0) \
                     if side in body.feet else float("nan")
             else:
                 if not all(s in body.feet for s in SIDES):
                     raise ParameterError("body.feet", sorted(body.feet),
                                          "both feet's landmarks to assign plates by proximity")
-                dists = {s: float(np.nanmedian(_foot_distance(body, s, rp.cop[sl], sl)))
+                dists = {s: _median_foot_distance(body, s, rp.cop[sl], s0, e0)
                          for s in SIDES}
                 side = min(dists, key=dists.get)
                 dist, by = dists[side], "proximity"

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from gaitlab.dynamics.body_motion import cross, nan_to_zero
 
@@ -70,6 +71,22 @@ class GroundReaction:
         """
         f = np.asarray(force, float)
         m = np.asarray(moment, float)
+        n = f.shape[0]
+        if f.ndim != 2 or f.shape[1] != 3:
+            return cls._from_wrench_numpy(side, segment, f, m, point, floor_z,
+                                          fallback_point, min_force_n)
+        pt = np.broadcast_to(np.asarray(point, float), f.shape)
+        z0 = np.broadcast_to(np.asarray(floor_z, float), (n,))
+        fb = pt if fallback_point is None else np.broadcast_to(
+            np.asarray(fallback_point, float), f.shape)
+        cop, free, defined = _reduce_wrench(f, np.broadcast_to(m, f.shape), pt, z0, fb,
+                                            float(min_force_n))
+        return cls(side, segment, f, cop, free, defined)
+
+    @classmethod
+    def _from_wrench_numpy(cls, side, segment, f, m, point, floor_z, fallback_point,
+                           min_force_n) -> GroundReaction:
+        """:meth:`from_wrench` in numpy (what :func:`_reduce_wrench` compiles)."""
         pt = np.broadcast_to(np.asarray(point, float), f.shape)
         cop, tz = cop_from_wrench(f, m, pt, floor_z, min_force_n)
         defined = np.isfinite(cop[:, 0])
@@ -121,3 +138,44 @@ def cop_from_wrench(
     cop[~ok] = np.nan
     tz = np.where(ok, tz, 0.0)
     return cop, tz
+
+
+@njit(cache=True, error_model="numpy")
+def _reduce_wrench(f, m, pt, z0, fb, min_force):  # pragma: no cover - compiled
+    """:meth:`GroundReaction.from_wrench` frame by frame: :func:`cop_from_wrench`'s
+    centre of pressure and vertical free moment where ``Fz > min_force`` (and the CoP is
+    finite), else the fallback point (``pt`` where it is not finite) and the remainder
+    ``m - (cop - pt) x f`` -- the same operations in the same order as the numpy code
+    (:meth:`GroundReaction._from_wrench_numpy`), so the same values."""
+    n = f.shape[0]
+    cop = np.empty((n, 3))
+    free = np.empty((n, 3))
+    defined = np.empty(n, dtype=np.bool_)
+    for t in range(n):
+        fz = f[t, 2]
+        ok = np.isfinite(fz) and fz > min_force
+        safe = fz if ok else 1.0
+        dz = z0[t] - pt[t, 2]
+        cy = pt[t, 1] + (m[t, 0] + dz * f[t, 1]) / safe
+        cx = pt[t, 0] + (dz * f[t, 0] - m[t, 1]) / safe
+        tz = m[t, 2] - ((cx - pt[t, 0]) * f[t, 1] - (cy - pt[t, 1]) * f[t, 0])
+        d = ok and np.isfinite(cx)
+        defined[t] = d
+        if d:
+            cop[t, 0] = cx
+            cop[t, 1] = cy
+            cop[t, 2] = z0[t]
+            free[t, 0] = 0.0
+            free[t, 1] = 0.0
+            free[t, 2] = tz
+        else:
+            for i in range(3):
+                b = fb[t, i]
+                cop[t, i] = b if np.isfinite(b) else pt[t, i]
+            r0 = cop[t, 0] - pt[t, 0]
+            r1 = cop[t, 1] - pt[t, 1]
+            r2 = cop[t, 2] - pt[t, 2]
+            free[t, 0] = m[t, 0] - (r1 * f[t, 2] - r2 * f[t, 1])
+            free[t, 1] = m[t, 1] - (r2 * f[t, 0] - r0 * f[t, 2])
+            free[t, 2] = m[t, 2] - (r0 * f[t, 1] - r1 * f[t, 0])
+    return cop, free, defined

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from gaitlab.capture.model import ForcePlate
 from gaitlab.errors import CaptureReadError
@@ -84,7 +85,7 @@ def read_opensim_table(path: str | Path) -> tuple[list[str], np.ndarray, dict[st
     comment lines under ``"comments"``, joined by newlines).  ``nRows``/``nColumns`` (or
     the old ``datarows``/``datacolumns``), when given, are checked against what is read.
     """
-    text, _ = read_text(path)
+    text, _ = read_text(path, digest=False)  # (the hash is not recorded)
     # The header and the label line are split off line by line; the data rows stay one
     # block (splitting a long capture's 360,000 rows into lines and joining them again
     # took ~0.3 s).  ``lines`` holds the lines up to the labels; ``starts[i]`` is the
@@ -420,13 +421,13 @@ def read_grf_file(
         force = data[:, f_idx].copy()
         cop = data[:, p_idx] * scale
         torque = data[:, t_idx] * scale if t_idx is not None else np.zeros_like(force)
-        unloaded = ~(np.linalg.norm(force, axis=1) >= threshold_n)
-        cop[unloaded] = np.nan
-        loaded_cop = cop[~unloaded]
-        if loaded_cop.size and np.nanmax(np.abs(loaded_cop)) > 20.0:
+        # compiled: cop[~(np.linalg.norm(force, axis=1) >= threshold_n)] = nan, and
+        # np.nanmax(np.abs(cop)) over the loaded rows (NaN when none is finite)
+        far = _unload_cop(force, cop, float(threshold_n))
+        if far > 20.0:
             raise CaptureReadError(
                 path, f"force {spec.name!r}: centre of pressure up to "
-                f"{np.nanmax(np.abs(loaded_cop)):.0f} m from the origin; the file is probably "
+                f"{far:.0f} m from the origin; the file is probably "
                 "in millimetres without saying so (add units=mm to its header)"
             )
         plates.append(ForcePlate(
@@ -435,3 +436,23 @@ def read_grf_file(
         ))
     return tuple(plates)
 
+
+
+@njit(cache=True, error_model="numpy")
+def _unload_cop(force, cop, threshold):  # pragma: no cover - compiled
+    """In place: the rows of ``cop`` whose force norm (numpy's: the squares added in
+    order) is not at least ``threshold`` become NaN; returns the largest ``|cop|`` of
+    the other rows (NaN when they hold no finite value)."""
+    far = np.nan
+    for t in range(force.shape[0]):
+        a, b, c = force[t, 0], force[t, 1], force[t, 2]
+        if not (np.sqrt(a * a + b * b + c * c) >= threshold):
+            cop[t, 0] = np.nan
+            cop[t, 1] = np.nan
+            cop[t, 2] = np.nan
+            continue
+        for i in range(3):
+            v = abs(cop[t, i])
+            if not np.isnan(v) and (np.isnan(far) or v > far):
+                far = v
+    return far

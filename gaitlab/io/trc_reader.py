@@ -39,8 +39,9 @@ LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "meters": 1.0, "millimeters": 
 _EMPTY_CELL = re.compile(r"(?m)(^|\t)[ ]*(?=\t|$)")
 
 
-def read_text(path: str | Path) -> tuple[str, str]:
-    """Return the text of ``path`` and the SHA-256 of its bytes.
+def read_text(path: str | Path, digest: bool = True) -> tuple[str, str]:
+    """Return the text of ``path`` and the SHA-256 of its bytes (``""`` when ``digest``
+    is False: a caller that does not record it need not hash the file).
 
     Raises CaptureReadError for a missing, empty or binary file.  UTF-8 is tried first,
     Latin-1 (which decodes any byte) second, so an odd accented label does not stop us.
@@ -57,7 +58,7 @@ def read_text(path: str | Path) -> tuple[str, str]:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
-    return text, hashlib.sha256(raw).hexdigest()
+    return text, (hashlib.sha256(raw).hexdigest() if digest else "")
 
 
 def _split_header(line: str) -> list[str]:

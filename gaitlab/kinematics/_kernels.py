@@ -351,3 +351,37 @@ def fixed_joint(rot, rest, has_rest, parent, child, joint):
         for j in range(3):
             for k in range(n):
                 rot[i, j, child, k] = p[i, j, k]
+
+
+@njit(cache=True, error_model="numpy")
+def local_means(rot, origin, points):  # pragma: no cover - compiled
+    """Per point ``k`` of ``points`` ``(k, n, 3)``: the mean over the frames where it is
+    finite of ``v = rot^T (point - origin)`` (``rot (n, 3, 3)``, ``origin (n, 3)``),
+    NaN where it never is -- ``joint_angles._local_mean``: einsum's sum of the three
+    products in order, then the frames added one after the other and divided by their
+    count, as numpy's mean over rows does."""
+    kk, n = points.shape[0], points.shape[1]
+    out = np.empty((kk, 3))
+    for k in range(kk):
+        s0 = s1 = s2 = 0.0
+        c = 0
+        for t in range(n):
+            d0 = points[k, t, 0] - origin[t, 0]
+            d1 = points[k, t, 1] - origin[t, 1]
+            d2 = points[k, t, 2] - origin[t, 2]
+            v0 = rot[t, 0, 0] * d0 + rot[t, 1, 0] * d1 + rot[t, 2, 0] * d2
+            v1 = rot[t, 0, 1] * d0 + rot[t, 1, 1] * d1 + rot[t, 2, 1] * d2
+            v2 = rot[t, 0, 2] * d0 + rot[t, 1, 2] * d1 + rot[t, 2, 2] * d2
+            if not (np.isfinite(v0) and np.isfinite(v1) and np.isfinite(v2)):
+                continue
+            s0 += v0  # from 0.0, as numpy's sums
+            s1 += v1
+            s2 += v2
+            c += 1
+        if c == 0:
+            out[k, 0] = out[k, 1] = out[k, 2] = np.nan
+        else:
+            out[k, 0] = s0 / c
+            out[k, 1] = s1 / c
+            out[k, 2] = s2 / c
+    return out

@@ -23,6 +23,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import signal
 
 from gaitlab.errors import ParameterError
@@ -148,10 +149,45 @@ def _sosfiltfilt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
     steps (initial conditions scaled by the first sample, forwards; scaled by the last
     output, backwards) with the initial conditions cached."""
     sos = np.ascontiguousarray(sos, dtype=float)
+    if x.ndim == 2 and x.dtype == np.float64 and x.shape[0] and x.shape[1]:
+        # compiled: the same two passes column by column (scipy's _sosfilt's operations)
+        return _sosfiltfilt_columns(sos, _sos_zi(sos.tobytes(), sos.shape[0]),
+                                    np.ascontiguousarray(x))
     zi = _sos_zi(sos.tobytes(), sos.shape[0]).reshape(sos.shape[0], 2, 1)
     y, _ = signal.sosfilt(sos, x, axis=0, zi=zi * x[0:1])
     y, _ = signal.sosfilt(sos, y[::-1], axis=0, zi=zi * y[-1:])
     return y[::-1]
+
+
+@njit(cache=True, error_model="numpy")
+def _sosfiltfilt_columns(sos, zi, x):  # pragma: no cover - compiled
+    """:func:`_sosfiltfilt` of ``x`` ``(n, k)``: per column, the cascade of sections in
+    direct form II transposed (scipy's ``_sosfilt``, the same operations in the same
+    order) forwards from ``zi`` scaled by the first sample, then backwards from ``zi``
+    scaled by the last output.  Returns a new ``(n, k)`` array."""
+    n, k = x.shape
+    ns = sos.shape[0]
+    y = x.copy()
+    z = np.empty((k, ns, 2))
+    for rev in range(2):
+        row0 = 0 if rev == 0 else n - 1
+        for c in range(k):
+            v0 = y[row0, c]
+            for s in range(ns):
+                z[c, s, 0] = zi[s, 0] * v0
+                z[c, s, 1] = zi[s, 1] * v0
+        # the columns side by side (their recurrences are independent)
+        for step in range(n):
+            i = step if rev == 0 else n - 1 - step
+            for c in range(k):
+                x_cur = y[i, c]
+                for s in range(ns):
+                    x_new = sos[s, 0] * x_cur + z[c, s, 0]
+                    z[c, s, 0] = sos[s, 1] * x_cur - sos[s, 4] * x_new + z[c, s, 1]
+                    z[c, s, 1] = sos[s, 2] * x_cur - sos[s, 5] * x_new
+                    x_cur = x_new
+                y[i, c] = x_cur
+    return y
 
 
 def _filtfilt(sos: np.ndarray, x: np.ndarray, rate_hz: float, cutoff_hz: float,

@@ -550,6 +550,10 @@ def _local_means(rot: np.ndarray, origin: np.ndarray, points: list[np.ndarray]
     defined (the usual case) one mean over the frames, which adds the frames in the same
     order as a point's own mean (a reduction across rows), else each point's own.
     """
+    if rot.ndim == 3 and rot.shape[1:] == (3, 3) and origin.ndim == 2:
+        # compiled: the same products, sums and divisions as below
+        out = _kernels.local_means(rot, origin, np.stack(points))
+        return list(out)
     if len(points) == 1 or rot.shape[0] * len(points) > 20_000:
         # long trials: the stacked product's broadcasting costs more than the calls
         return [_local_mean(rot, origin, p) for p in points]

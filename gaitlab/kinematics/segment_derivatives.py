@@ -43,13 +43,13 @@ def segment_derivatives(body: BodyModel, rots: dict[str, np.ndarray],
     for start in range(0, len(segs), per):
         group = segs[start:start + per]
         names = [sm.name for sm in group]
-        com = np.empty((n, len(names), 3))
-        for i, sm in enumerate(group):
-            com[:, i] = origins[sm.name] + np.einsum("nij,j->ni", rots[sm.name],
-                                                     sm.com_local)
+        stacked = np.stack([rots[k] for k in names], axis=1)  # (n, k, 3, 3)
+        # every segment's origin + R com_local in one product (the same three-term sums
+        # as one einsum per segment)
+        com = np.stack([origins[k] for k in names], axis=1) + np.einsum(
+            "nkij,kj->nki", stacked, np.array([sm.com_local for sm in group], dtype=float))
         v, a = derivatives.velocity_acceleration(com, rate)
-        w = derivatives.angular_velocity_stacked(np.stack([rots[k] for k in names], axis=1),
-                                                 rate)
+        w = derivatives.angular_velocity_stacked(stacked, rate)
         dw = derivatives.derivative(w, rate)
         if cutoff_hz is not None:
             # Differencing twice multiplies what the marker filter leaves above its
@@ -58,7 +58,9 @@ def segment_derivatives(body: BodyModel, rots: dict[str, np.ndarray],
             # are low-passed again at the same cutoff.
             both = lowpass(np.concatenate([a, dw], axis=1), rate, cutoff_hz)[0]
             a, dw = both[:, :len(names)], both[:, len(names):]
-        for i, k in enumerate(names):
-            for d, arr in zip(out, (com, v, a, w, dw), strict=True):
-                d[k] = np.ascontiguousarray(arr[:, i])
+        for d, arr in zip(out, (com, v, a, w, dw), strict=True):
+            # segments first, one copy: each segment's (n, 3) a C-contiguous view of it
+            block = np.ascontiguousarray(arr.transpose(1, 0, 2))
+            for i, k in enumerate(names):
+                d[k] = block[i]
     return out

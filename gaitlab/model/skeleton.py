@@ -215,6 +215,14 @@ def kk_constant(gamma: float, b: float, alpha: float, d: float, theta: float, r:
     from six sines and cosines: a skeleton has ~40 frames, and numpy's array machinery
     costs ~70 us per frame on 3 x 3 matrices where this costs ~3 us.
     """
+    rot, p = _kk_constant_floats(gamma, b, alpha, d, theta, r)
+    return np.array(rot), np.array(p)
+
+
+def _kk_constant_floats(gamma: float, b: float, alpha: float, d: float, theta: float,
+                        r: float) -> tuple[list[list[float]], list[float]]:
+    """:func:`kk_constant` as Python floats (rows of the rotation, the offset): the
+    arrays of many frames are then made in one call each."""
     cg, sg = math.cos(gamma), math.sin(gamma)
     ca, sa = math.cos(alpha), math.sin(alpha)
     ct, st = math.cos(theta), math.sin(theta)
@@ -222,9 +230,8 @@ def kk_constant(gamma: float, b: float, alpha: float, d: float, theta: float, r:
     a0 = (cg, sg, 0.0)
     a1 = (-sg * ca, cg * ca, sa)
     a2 = (sg * sa, -cg * sa, ca)
-    rot = np.array([[a0[i] * ct + a1[i] * st, a1[i] * ct - a0[i] * st, a2[i]]
-                    for i in range(3)])
-    p = np.array([d * cg + r * a2[0], d * sg + r * a2[1], b + r * a2[2]])
+    rot = [[a0[i] * ct + a1[i] * st, a1[i] * ct - a0[i] * st, a2[i]] for i in range(3)]
+    p = [d * cg + r * a2[0], d * sg + r * a2[1], b + r * a2[2]]
     return rot, p
 
 
@@ -237,6 +244,10 @@ def kk_from_rotation(rmat: np.ndarray, p: np.ndarray
     horizontal and unit, ``a2 = Rz(gamma) Rx(alpha) z``): ``d = p . a0``, ``r`` from the
     horizontal part at right angles to ``a0``, ``b`` the rest of the vertical part.
     """
+    if isinstance(rmat, np.ndarray):
+        rmat = rmat.tolist()  # the same values as Python floats (indexing arrays is slow)
+    if isinstance(p, np.ndarray):
+        p = p.tolist()
     r22 = min(max(float(rmat[2][2]), -1.0), 1.0)
     alpha = math.acos(r22)
     p0, p1, p2 = float(p[0]), float(p[1]), float(p[2])
@@ -365,9 +376,16 @@ class Skeleton:
 
     @functools.cached_property
     def _constant_parts(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-        """Each DH frame's constant rotation and offset (computed once per skeleton)."""
-        return tuple(kk_constant(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)
-                     for f in self.frames)
+        """Each DH frame's constant rotation and offset (computed once per skeleton):
+        :func:`kk_constant` of every frame, the rotations and offsets made as one block
+        each (``(frames, 3, 3)``, ``(frames, 3)``) of which these are the rows."""
+        if not self.frames:
+            return ()
+        parts = [_kk_constant_floats(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)
+                 for f in self.frames]
+        rots = np.array([r for r, _ in parts], dtype=float)
+        offs = np.array([p for _, p in parts], dtype=float)
+        return tuple((rots[i], offs[i]) for i in range(len(parts)))
 
     def forward_kinematics(self, q: np.ndarray) -> tuple[dict[str, np.ndarray],
                                                          dict[str, np.ndarray]]:
@@ -474,6 +492,21 @@ class Skeleton:
         return out
 
     def to_dict(self) -> dict:
+        # every joint's offset and rest rotation rounded in one call each (np.round
+        # acts element by element: the same values as one call per joint)
+        f8 = np.dtype(np.float64)
+        shapes_ok = all(isinstance(j.offset, np.ndarray) and j.offset.shape == (3,)
+                        and j.offset.dtype == f8 and isinstance(j.rest, np.ndarray)
+                        and j.rest.shape == (3, 3) and j.rest.dtype == f8
+                        for j in self.joints)
+        if shapes_ok and self.joints:
+            offsets = np.round(np.array([j.offset for j in self.joints], dtype=float),
+                               6).tolist()
+            rests = np.round(np.array([j.rest for j in self.joints], dtype=float),
+                             6).tolist()
+        else:
+            offsets = [np.round(j.offset, 6).tolist() for j in self.joints]
+            rests = [np.round(j.rest, 6).tolist() for j in self.joints]
         return {
             "structure": self.structure,
             "n_dof": self.n_dof,
@@ -482,10 +515,9 @@ class Skeleton:
             "joints": [
                 {"name": j.name, "parent": j.parent, "child": j.child, "kind": j.kind,
                  "riding": j.riding, "reason": j.reason,
-                 "offset_m": np.round(j.offset, 6).tolist(),
-                 "rest_rotation": np.round(j.rest, 6).tolist(),
+                 "offset_m": off, "rest_rotation": rest,
                  "coordinates": list(j.coordinates)}
-                for j in self.joints
+                for j, off, rest in zip(self.joints, offsets, rests, strict=True)
             ],
             "dh_frames": [f.to_dict() for f in self.frames],
             "notes": list(self.notes),

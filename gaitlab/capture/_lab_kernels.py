@@ -1,0 +1,251 @@
+"""Compiled reductions of the lab-axes detection (:mod:`gaitlab.capture.lab_frame`).
+
+Each kernel gives exactly the values of the numpy reduction it replaces -- the same
+operations in the same order: numpy sums along a non-innermost axis one element after
+the other, from 0.0 (no pairwise summation there; 0.0 + -0.0 is 0.0), and medians and
+percentiles are picked from numpy's own sort (NaN last; numba's sort is several times
+slower on short rows) -- without numpy's per-call overhead (a nan-reduction costs
+50-150 us on a 73-frame capture, most of it argument handling and warning filters).
+Compiled by numba, cached on disk; ``kernel.py_func`` is the same code uncompiled
+(tests/test_speed_paths_lab.py compares both with numpy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["median_lanes", "percentile_columns", "group_mean", "marker_std_max"]
+
+_BIG = float(np.finfo(float).max)
+
+
+@njit(cache=True, error_model="numpy")
+def median_lanes(s):  # pragma: no cover - compiled
+    """``np.nanmedian(a, axis=1)`` of a 2-D array from its rows sorted (``np.sort(a,
+    axis=1)``, NaN last): per row the middle finite value, or the mean of the middle
+    two (``+ 0.0``, as numpy's mean turns -0.0 into 0.0); NaN for a row without one."""
+    rows, n = s.shape
+    out = np.empty(rows)
+    for r in range(rows):
+        c = n
+        while c > 0 and np.isnan(s[r, c - 1]):
+            c -= 1
+        if c == 0:
+            out[r] = np.nan
+            continue
+        lo = s[r, (c - 1) // 2]
+        hi = s[r, c // 2]
+        if c % 2 == 1:
+            out[r] = lo + 0.0
+        else:
+            out[r] = (lo + hi) / 2 + 0.0
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def percentile_columns(srt, q):  # pragma: no cover - compiled
+    """``np.nanpercentile(a, q, axis=0)`` of an ``(n, k)`` array (n >= 2) from its
+    columns sorted (``np.sort(a, axis=0)``, NaN last): numpy's "linear" rule on each
+    column's finite values (see ``lab_frame._nanpercentile``); returns the values and
+    each column's count of finite values (columns with fewer than two are left to numpy
+    by the caller)."""
+    n, k = srt.shape
+    out = np.empty(k)
+    counts = np.empty(k, dtype=np.int64)
+    frac = q / 100
+    for j in range(k):
+        c = n
+        while c > 0 and np.isnan(srt[c - 1, j]):
+            c -= 1
+        counts[j] = c
+        if c < 2:
+            out[j] = np.nan
+            continue
+        virtual = (c - 1) * frac
+        lo_i = int(np.floor(virtual))
+        if lo_i < 0:
+            lo_i = 0
+        if lo_i > n - 2:
+            lo_i = n - 2
+        lo = srt[lo_i, j]
+        hi = srt[lo_i + 1, j]
+        t = virtual - lo_i
+        diff = hi - lo
+        if t >= 0.5:
+            out[j] = hi - diff * (1 - t)
+        else:
+            out[j] = lo + diff * t
+    return out, counts
+
+
+@njit(cache=True, error_model="numpy")
+def group_mean(pos, idx):  # pragma: no cover - compiled
+    """``np.nanmean(pos[:, idx, :], axis=1)`` of ``pos`` ``(n, m, 3)``: per frame the
+    sum (NaN counted as 0, from the first marker on) over the group's finite values
+    divided by their count; NaN where none is finite."""
+    n = pos.shape[0]
+    k = idx.size
+    out = np.empty((n, 3))
+    for t in range(n):
+        for i in range(3):
+            s = 0.0
+            c = 0
+            for j in range(k):
+                v = pos[t, idx[j], i]
+                if np.isnan(v):
+                    v = 0.0
+                else:
+                    c += 1
+                s += v
+            out[t, i] = s / c if c > 0 else np.nan
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def marker_std_max(pos):  # pragma: no cover - compiled
+    """``np.nanmax(np.nan_to_num(np.nanstd(pos, axis=0), nan=0.0), axis=1)`` of ``pos``
+    ``(n, m, 3)``: numpy's two-pass variance (mean of the finite values, then the sum of
+    squared deviations divided by their count), summed frame after frame."""
+    n, m = pos.shape[0], pos.shape[1]
+    out = np.zeros(m)
+    for j in range(m):
+        best = 0.0
+        for i in range(3):
+            s = 0.0
+            c = 0
+            for t in range(n):
+                v = pos[t, j, i]
+                if np.isnan(v):
+                    v = 0.0
+                else:
+                    c += 1
+                s += v
+            if c == 0:
+                sd = 0.0  # NaN, then nan_to_num
+            else:
+                avg = s / c
+                acc = 0.0
+                for t in range(n):
+                    v = pos[t, j, i]
+                    d = 0.0 if np.isnan(v) else v - avg
+                    sq = d * d
+                    acc += sq
+                sd = np.sqrt(acc / c)
+                if np.isinf(sd):
+                    sd = _BIG  # nan_to_num
+            if i == 0 or sd > best:
+                best = sd
+        out[j] = best
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def mark_gaps(pos):  # pragma: no cover - compiled
+    """In place: a sample ``pos[t, j]`` that is exactly (0, 0, 0) or not finite becomes
+    NaN (``pos[np.all(pos == 0.0, axis=2)] = nan; pos[~np.all(np.isfinite(pos),
+    axis=2)] = nan``)."""
+    n, m = pos.shape[0], pos.shape[1]
+    for t in range(n):
+        for j in range(m):
+            a, b, c = pos[t, j, 0], pos[t, j, 1], pos[t, j, 2]
+            if (a == 0.0 and b == 0.0 and c == 0.0) or not (
+                    np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
+                pos[t, j, 0] = np.nan
+                pos[t, j, 1] = np.nan
+                pos[t, j, 2] = np.nan
+
+
+@njit(cache=True, error_model="numpy")
+def swing(pos, window):  # pragma: no cover - compiled
+    """``np.nan_to_num(np.sqrt(np.nanmean((pos - _moving_mean(pos, window))**2,
+    axis=0)))`` of ``pos`` ``(n, m, 3)``: the centred moving mean from the running sums
+    of the finite samples (numpy's cumsum, a zero prepended), each sample's residual
+    squared, their mean over the frames (summed frame after frame), its root."""
+    n, m = pos.shape[0], pos.shape[1]
+    out = np.empty((m, 3))
+    cs = np.zeros(n + 1)
+    cn = np.zeros(n + 1, dtype=np.int64)
+    half = window // 2
+    for j in range(m):
+        for i in range(3):
+            for t in range(n):
+                v = pos[t, j, i]
+                fin = np.isfinite(v)
+                x = v if fin else 0.0
+                cs[t + 1] = x if t == 0 else cs[t] + x
+                cn[t + 1] = cn[t] + (1 if fin else 0)
+            s = 0.0
+            c = 0
+            for t in range(n):
+                v = pos[t, j, i]
+                lo = t - half
+                if lo < 0:
+                    lo = 0
+                hi = t + half + 1
+                if hi > n:
+                    hi = n
+                if np.isfinite(v):
+                    mean = (cs[hi] - cs[lo]) / (cn[hi] - cn[lo])
+                    r = v - mean
+                else:
+                    r = np.nan
+                sq = r * r
+                if np.isnan(sq):
+                    sq = 0.0
+                else:
+                    c += 1
+                s += sq
+            if c == 0:
+                out[j, i] = 0.0
+            else:
+                w = np.sqrt(s / c)
+                if np.isinf(w):
+                    w = _BIG
+                out[j, i] = w
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def spread(pos, use):  # pragma: no cover - compiled
+    """``np.nanmax(used, axis=1) - np.nanmin(used, axis=1)`` for ``used = pos[:, use,
+    :]``: per frame and axis the extent of the finite samples (NaN when none)."""
+    n, m = pos.shape[0], pos.shape[1]
+    out = np.empty((n, 3))
+    for t in range(n):
+        for i in range(3):
+            hi = np.nan
+            lo = np.nan
+            for j in range(m):
+                if not use[j]:
+                    continue
+                v = pos[t, j, i]
+                if np.isnan(v):
+                    continue
+                if np.isnan(hi) or v > hi:
+                    hi = v
+                if np.isnan(lo) or v < lo:
+                    lo = v
+            out[t, i] = hi - lo
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def loaded_sum(f, threshold):  # pragma: no cover - compiled
+    """``f[loaded].sum(axis=0)`` of the samples ``f`` ``(n, 3)`` whose norm exceeds
+    ``threshold`` and that are finite (the norm as numpy's: the squares added in
+    order), and whether any is; the sum frame after frame."""
+    out = np.zeros(3)
+    seen = False
+    for t in range(f.shape[0]):
+        a, b, c = f[t, 0], f[t, 1], f[t, 2]
+        if not (np.sqrt(a * a + b * b + c * c) > threshold):
+            continue
+        if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
+            continue
+        out[0] += a
+        out[1] += b
+        out[2] += c
+        seen = True
+    return out, seen
+

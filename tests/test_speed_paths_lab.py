@@ -1,0 +1,142 @@
+"""The compiled reductions of the lab-axes detection (gaitlab/capture/_lab_kernels.py)
+against the numpy calls they replace and against their own Python source
+(``kernel.py_func``), on random data with gaps, zeros and infinities, and the whole
+detection on real captures with every kernel swapped for its source."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from numba.core.registry import CPUDispatcher
+
+from gaitlab.capture import _lab_kernels as K
+from gaitlab.capture import lab_frame as LF
+from gaitlab.io import read_capture
+
+
+def _positions(rng, n, k, gaps=0.1):
+    p = rng.normal(size=(n, k, 3)) * rng.uniform(0.01, 2.0)
+    p[rng.random((n, k)) < gaps] = np.nan
+    return p
+
+
+def _same(a, b):
+    return np.array_equal(a, b, equal_nan=True) and np.array_equal(
+        np.signbit(np.nan_to_num(a)), np.signbit(np.nan_to_num(b)))
+
+
+@pytest.fixture
+def quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_reductions_equal_numpy(seed, quiet):
+    rng = np.random.default_rng(seed)
+    for trial in range(12):
+        n, k = int(rng.integers(2, 300)), int(rng.integers(1, 20))
+        p = _positions(rng, n, k)
+        if trial % 4 == 0:
+            p[:, 0, :] = np.nan  # a marker never seen
+        if trial % 5 == 0:
+            p[:3] = 0.0
+            p[4, -1, 2] = -0.0
+        idx = np.array(sorted(rng.choice(k, int(rng.integers(1, k + 1)), replace=False)),
+                       dtype=np.int64)
+        ref = np.nanmean(p[:, idx, :], axis=1)
+        for f in (K.group_mean, K.group_mean.py_func):
+            assert _same(f(p, idx), ref)
+        ref = np.nanmax(np.nan_to_num(np.nanstd(p, axis=0), nan=0.0), axis=1)
+        for f in (K.marker_std_max, K.marker_std_max.py_func):
+            assert _same(f(p), ref)
+        for axis in (0, 1):
+            assert _same(LF._nanmedian(p, axis), np.nanmedian(p, axis=axis))
+            lanes = np.sort(np.moveaxis(p, axis, -1), axis=-1).reshape(-1, p.shape[axis])
+            assert _same(K.median_lanes(lanes), K.median_lanes.py_func(lanes))
+        a = p[:, :, 0]
+        srt = np.sort(a, axis=0)
+        for q in (2, 5, 10, 50, 95, 98):
+            assert _same(LF._nanpercentile(a, q), np.nanpercentile(a, q, axis=0))
+            o1, c1 = K.percentile_columns(srt, float(q))
+            o2, c2 = K.percentile_columns.py_func(srt, float(q))
+            assert _same(o1, o2) and np.array_equal(c1, c2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_gaps_swing_spread_equal_numpy(seed, quiet):
+    rng = np.random.default_rng(100 + seed)
+    for _trial in range(12):
+        n, k = int(rng.integers(1, 300)), int(rng.integers(1, 20))
+        p = _positions(rng, n, k)
+        p[rng.random((n, k, 3)) < 0.02] = np.inf
+        p[rng.random((n, k)) < 0.05] = 0.0
+        ref = p.copy()
+        ref[np.all(ref == 0.0, axis=2)] = np.nan
+        ref[~np.all(np.isfinite(ref), axis=2)] = np.nan
+        for f in (K.mark_gaps, K.mark_gaps.py_func):
+            got = p.copy()
+            f(got)
+            assert _same(got, ref)
+        p = ref
+        for window in (3, 5, 120, max(3, n)):
+            want = np.nan_to_num(np.sqrt(np.nanmean((p - LF._moving_mean(p, window)) ** 2,
+                                                    axis=0)))
+            for f in (K.swing, K.swing.py_func):
+                assert _same(f(p, window), want)
+        use = rng.random(k) < 0.7
+        if use.any():
+            u = p[:, use, :]
+            want = np.nanmax(u, axis=1) - np.nanmin(u, axis=1)
+            for f in (K.spread, K.spread.py_func):
+                assert _same(f(p, use), want)
+
+
+def test_loaded_sum_equals_numpy():
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        n = int(rng.integers(1, 2000))
+        f = rng.normal(size=(n, 3)) * 100
+        f[rng.random((n, 3)) < 0.05] = np.nan
+        f[rng.random((n, 3)) < 0.01] = np.inf
+        loaded = (np.linalg.norm(f, axis=1) > 20.0) & np.all(np.isfinite(f), axis=1)
+        for fn in (K.loaded_sum, K.loaded_sum.py_func):
+            s, seen = fn(f, 20.0)
+            assert seen == loaded.any()
+            if seen:
+                assert np.array_equal(s, f[loaded].sum(axis=0))
+
+
+CAPTURES = [
+    ("opensim-gait2354/subject01_walk1.trc", "opensim-gait2354/subject01_walk1_grf.mot",
+     "opensim-gait2354/subject01_walk1_grf.xml"),
+    ("opensim-gait2354/subject01_static.trc", None, None),
+    ("c3d-org/gait-raw.c3d", None, None),
+    ("c3d-org/Eb015pi.c3d", None, None),
+]
+
+
+@pytest.mark.parametrize("files", CAPTURES, ids=lambda f: f[0].split("/")[-1])
+def test_detection_with_python_kernels_is_the_same(shared_data, monkeypatch, files):
+    path, grf, xml = (None if f is None else shared_data / f for f in files)
+    if not path.exists():
+        pytest.skip(f"{path} not available")
+    cap = read_capture(path, grf=grf, external_loads=xml)
+    compiled = _fields(LF.detect_lab_frame(cap))
+    assert compiled == _fields(cap.lab_frame)
+    swapped = 0
+    for name, obj in list(vars(K).items()):
+        if isinstance(obj, CPUDispatcher):
+            monkeypatch.setattr(K, name, obj.py_func)
+            swapped += 1
+    assert swapped >= 7
+    assert _fields(LF.detect_lab_frame(cap)) == compiled
+
+
+def _fields(lab):
+    return (lab.vertical_axis, lab.progression_axis, lab.treadmill, lab.belt_speed_m_s,
+            lab.method, lab.rotation.tobytes())
+
