@@ -33,7 +33,6 @@ import numpy as np
 from gaitlab.capture.model import LabFrame
 from gaitlab.database.records import AnalysisRecord
 from gaitlab.errors import CaptureReadError, GaitlabError
-from gaitlab.io.mot_reader import read_opensim_motion
 
 from .analysis_overlay import AnalysisOverlay, EstimatedGrf, JointCurves, reindex
 from .analysis_tables import tables_from_summary
@@ -85,9 +84,17 @@ def _read_support(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     return t, contact
 
 
+def _read_table(path: Path):
+    # imported on first use: the reader's compiled parser loads numba (~0.35 s), which
+    # the window's start-up need not wait for
+    from gaitlab.io.mot_reader import read_opensim_motion
+
+    return read_opensim_motion(path)
+
+
 def _joint_curves(path: Path, title: str, unit: str, suffix: str) -> tuple[
         np.ndarray, JointCurves]:
-    table = read_opensim_motion(path)
+    table = _read_table(path)
     values: dict[str, np.ndarray] = {}
     for c in table.columns:
         if c == "time" or not c.endswith(suffix):
@@ -100,7 +107,7 @@ def _joint_curves(path: Path, title: str, unit: str, suffix: str) -> tuple[
 
 
 def _estimated_grf(path: Path, lab: LabFrame) -> tuple[np.ndarray, tuple[EstimatedGrf, ...]]:
-    table = read_opensim_motion(path)
+    table = _read_table(path)
     out = []
     for side, s in _SIDES:
         try:
