@@ -231,45 +231,9 @@ def _sosfilt_columns(sos, x, zi):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _filtfilt_gradient(sos, zi, x, edge, dt):  # pragma: no cover - compiled
-    """Per column of ``x`` ``(n, k)``: :func:`_filtfilt_odd` (odd extension by ``edge``
-    samples, forwards and backwards from the steady state scaled by the end sample),
-    then ``np.gradient`` with spacing ``dt`` s.  Returns both ``(n, k)``."""
-    n, k = x.shape
-    m = n + 2 * edge
-    ns = zi.shape[0]
-    work = np.empty((m, k))
-    for j in range(edge):
-        for c in range(k):
-            work[j, c] = 2 * x[0, c] - x[edge - j, c]
-            work[edge + n + j, c] = 2 * x[n - 1, c] - x[n - 2 - j, c]
-    work[edge:edge + n] = x
-    z = np.empty((k, ns, 2))
-    for _ in range(2):  # forwards, then backwards over the reversed output
-        for c in range(k):
-            v0 = work[0, c]
-            for s in range(ns):
-                z[c, s, 0] = zi[s, 0] * v0
-                z[c, s, 1] = zi[s, 1] * v0
-        _sosfilt_columns(sos, work, z)
-        work = work[::-1].copy()
-    y = work[edge:edge + n].copy()
-    dy = np.zeros((n, k))
-    if n >= 2:
-        for c in range(k):
-            dy[0, c] = (y[1, c] - y[0, c]) / dt
-            dy[n - 1, c] = (y[n - 1, c] - y[n - 2, c]) / dt
-        for i in range(1, n - 1):
-            for c in range(k):
-                dy[i, c] = (y[i + 1, c] - y[i - 1, c]) / (2.0 * dt)
-    return y, dy
-
-
-@njit(cache=True, error_model="numpy")
 def _filtfilt_columns(sos, zi, x, edge):  # pragma: no cover - compiled
     """Per column of ``x`` ``(n, k)``: :func:`_filtfilt_odd` (odd extension by ``edge``
-    samples, forwards and backwards from the steady state scaled by the end sample) --
-    the first half of :func:`_filtfilt_gradient`, the same operations."""
+    samples, forwards and backwards from the steady state scaled by the end sample)."""
     n, k = x.shape
     m = n + 2 * edge
     ns = zi.shape[0]
@@ -289,6 +253,23 @@ def _filtfilt_columns(sos, zi, x, edge):  # pragma: no cover - compiled
         _sosfilt_columns(sos, work, z)
         work = work[::-1].copy()
     return work[edge:edge + n].copy()
+
+
+@njit(cache=True, error_model="numpy")
+def _filtfilt_gradient(sos, zi, x, edge, dt):  # pragma: no cover - compiled
+    """Per column of ``x`` ``(n, k)``: :func:`_filtfilt_columns`, then ``np.gradient``
+    with spacing ``dt`` s.  Returns both ``(n, k)``."""
+    y = _filtfilt_columns(sos, zi, x, edge)
+    n, k = y.shape
+    dy = np.zeros((n, k))
+    if n >= 2:
+        for c in range(k):
+            dy[0, c] = (y[1, c] - y[0, c]) / dt
+            dy[n - 1, c] = (y[n - 1, c] - y[n - 2, c]) / dt
+        for i in range(1, n - 1):
+            for c in range(k):
+                dy[i, c] = (y[i + 1, c] - y[i - 1, c]) / (2.0 * dt)
+    return y, dy
 
 
 def _zi_for(sos: np.ndarray) -> np.ndarray:
