@@ -44,7 +44,7 @@ from gaitlab.database.project import Project, TrialRecord
 
 from .analysis_runner import STATIC_PREFIX, static_trial_id
 from .analysis_tables import STAT_COLUMNS, AnalysisTables, CheckRow, fmt
-from .job_controls import JobControls
+from .job_controls import JobControls, ShowsJob
 from .workers import JobWorker
 
 __all__ = ["AnalysisPanel", "DEFAULT_SETTINGS", "VERDICT_COLOURS"]
@@ -121,7 +121,7 @@ def _looks_numeric(text: str) -> bool:
         return False
 
 
-class AnalysisPanel(QWidget):
+class AnalysisPanel(QWidget, ShowsJob):
     """Settings, run/cancel and the statistics of the open trial's analysis."""
 
     #: an analysis finished and was stored: trial id, the job's result
@@ -346,20 +346,6 @@ class AnalysisPanel(QWidget):
         self._show_settings(s)
 
     # ------------------------------------------------------------------ running
-
-    @property
-    def is_running(self) -> bool:
-        return self.job.is_running
-
-    @property
-    def worker(self) -> JobWorker | None:
-        """The last analysis' worker (kept after it ends)."""
-        return self.job.worker
-
-    @property
-    def progress_log(self) -> list[tuple[float, str]]:
-        """The last analysis' ``(fraction, message)`` steps, in order."""
-        return self.job.progress_log
 
     def _run_clicked(self) -> None:
         try:

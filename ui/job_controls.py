@@ -21,7 +21,7 @@ from gaitlab.jobs import Job
 
 from .workers import JobWorker
 
-__all__ = ["JobControls", "BAR_STEPS"]
+__all__ = ["JobControls", "ShowsJob", "BAR_STEPS"]
 
 #: The bar's range is 0..BAR_STEPS (fractions in thousandths).
 BAR_STEPS = 1000
@@ -107,3 +107,23 @@ class JobControls(QObject):
     def _on_done(self) -> None:
         self.cancel_button.setEnabled(False)
         self.done.emit()
+
+
+class ShowsJob:
+    """For a widget whose :class:`JobControls` is ``self.job``: its state, read through."""
+
+    job: JobControls
+
+    @property
+    def is_running(self) -> bool:
+        return self.job.is_running
+
+    @property
+    def worker(self) -> JobWorker | None:
+        """The last run's worker (kept after it ends)."""
+        return self.job.worker
+
+    @property
+    def progress_log(self) -> list[tuple[float, str]]:
+        """The last run's ``(fraction, message)`` steps, in order."""
+        return self.job.progress_log

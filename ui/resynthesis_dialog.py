@@ -45,7 +45,7 @@ from gaitlab.database.project import Project, TrialRecord
 from gaitlab.errors import GaitlabError
 from gaitlab.jobs import Job, run_job
 
-from .job_controls import JobControls
+from .job_controls import JobControls, ShowsJob
 from .workers import JobWorker
 
 __all__ = ["Morphology", "ResynthesisDialog", "morphology_of", "report_rows",
@@ -148,7 +148,7 @@ def report_rows(report: dict[str, Any]) -> list[tuple[str, str]]:
     ]
 
 
-class ResynthesisDialog(QDialog):
+class ResynthesisDialog(QDialog, ShowsJob):
     """Resynthesise ``trial_id`` of ``project`` (see the module text)."""
 
     #: (source trial id, new trial id) once the new trial is stored
@@ -335,15 +335,6 @@ class ResynthesisDialog(QDialog):
                                    cycles=int(self.cycles.value())).validate()
 
     # ------------------------------------------------------------------ running
-
-    @property
-    def is_running(self) -> bool:
-        return self.job.is_running
-
-    @property
-    def worker(self) -> JobWorker | None:
-        """The last run's worker (kept after it ends)."""
-        return self.job.worker
 
     def _on_run_clicked(self) -> None:
         try:

@@ -48,7 +48,7 @@ from gaitlab.jobs import Job, Progress
 
 from .adaptation_dialogs import finish_worker
 from .analysis_tables import fmt
-from .job_controls import JobControls
+from .job_controls import JobControls, ShowsJob
 from .workers import JobWorker
 
 __all__ = ["StudyDialog", "study_job", "parse_values", "TABLE_COLUMNS"]
@@ -137,7 +137,7 @@ def study_job(project: Project, trial_id: int, kind: str, values: list[float],
             _remove_new(out, before)
 
 
-class StudyDialog(QDialog):
+class StudyDialog(QDialog, ShowsJob):
     """Choose KIND, values and output folder; run the study (see the module text)."""
 
     #: the :class:`~gaitlab.evaluation.studies.StudyResult`, when a study completes
@@ -293,20 +293,6 @@ class StudyDialog(QDialog):
     def cancel(self) -> None:
         if self.job.cancel():
             self.status.setText("cancelling (the values being computed finish first)…")
-
-    @property
-    def is_running(self) -> bool:
-        return self.job.is_running
-
-    @property
-    def worker(self) -> JobWorker | None:
-        """The last study's worker (kept after it ends)."""
-        return self.job.worker
-
-    @property
-    def progress_log(self) -> list[tuple[float, str]]:
-        """The last study's ``(fraction, message)`` steps, in order."""
-        return self.job.progress_log
 
     def _on_progress(self, _fraction: float, message: str) -> None:
         if message:
