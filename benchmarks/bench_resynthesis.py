@@ -115,15 +115,17 @@ def main(argv: list[str] | None = None) -> int:
         # time scaled by the job's CPU/wall ratio
         timing = type(job)(min(loops), job.wall_median_s,
                            min(loops) * job.cpu_s / max(job.wall_s, 1e-12), job.runs)
-        # the physics alone: mj_step from the same state, no controller
+        # the physics alone: mj_step from the same state, no controller, the motors
+        # idle, the state reset before each run so that every run steps the same motion;
+        # 0.5 s of it: the uncontrolled body collapses and, tangled on the floor, becomes
+        # unstable after ~0.7 s (MuJoCo then resets it with a warning)
         d = mujoco.MjData(ch.model)
-        d.qpos[:], d.qvel[:] = smp.qpos[0], smp.qvel[0]
-        mujoco.mj_forward(ch.model, d)
         WholeBodyController(ch, smp, ff, settings.controller, MASS_KG, morph.leg_length_m)
-        d.ctrl[:] = ff.torque[0]
-        steps = min(500, smp.n - 1)
+        steps = min(int(round(0.5 / h)), smp.n - 1)
 
-        def steps_only(m=ch.model, d=d, steps=steps):
+        def steps_only(m=ch.model, d=d, steps=steps, q0=smp.qpos[0], v0=smp.qvel[0]):
+            mujoco.mj_resetData(m, d)
+            d.qpos[:], d.qvel[:] = q0, v0
             for _ in range(steps):
                 mujoco.mj_step(m, d)
 
