@@ -285,7 +285,9 @@ def _body_motion(body: BodyModel, time, rate, centres: CentreSet, rots, origins,
 
 
 # --------------------------------------------------------------------------- helpers
-def _canonical(capture: Capture) -> Markers:
+def canonical_markers(capture: Capture) -> Markers:
+    """The capture's markers in canonical axes; unknown lab axes are a
+    :class:`CaptureReadError` naming the file."""
     try:
         return capture.canonical_markers()
     except ValueError as exc:
@@ -441,10 +443,10 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     source = capture.metadata.source_path
     yield Progress(0.02, "markers")
     clock = time_module.perf_counter()
-    markers = _canonical(capture)
+    markers = canonical_markers(capture)
     cal = settings.calibration
     static_cap = _load_static(settings)
-    static_markers = _canonical(static_cap) if static_cap is not None else None
+    static_markers = canonical_markers(static_cap) if static_cap is not None else None
     if cal is not None:
         static_markers = cal.markers
     assumptions: list[str] = []

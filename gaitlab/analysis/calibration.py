@@ -25,7 +25,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gaitlab.capture.model import Capture, Markers
-from gaitlab.errors import CaptureReadError
 from gaitlab.kinematics.joint_angles import StaticGeometry, static_geometry
 from gaitlab.model.joint_centres import CentreSet, compute_centres
 from gaitlab.model.markersets import MarkerSet, choose_markerset, load_markerset
@@ -85,14 +84,6 @@ def limb_lengths(cs: CentreSet) -> dict[str, float]:
     return out
 
 
-def _canonical(capture: Capture) -> Markers:
-    try:
-        return capture.canonical_markers()
-    except ValueError as exc:
-        raise CaptureReadError(capture.metadata.source_path, str(exc).split(": ", 1)[-1]) \
-            from None
-
-
 def calibration_for(markers: Markers, source: str, sha256: str, markerset: MarkerSet,
                     max_gap_s: float, cutoff_hz: float | None,
                     structures: tuple[int, ...] = ()) -> Calibration:
@@ -130,7 +121,9 @@ def calibrate(static: str | Path | Capture, settings: AnalysisSettings | None = 
         from gaitlab.io import read_capture
 
         capture = read_capture(static)
-    markers = _canonical(capture)
+    from gaitlab.analysis.analyze import canonical_markers
+
+    markers = canonical_markers(capture)
     if settings.markerset:
         ms = load_markerset(settings.markerset)
     else:
