@@ -303,6 +303,10 @@ def test_build_a_small_project(tmp_path):
         assert project.subject("character2").mass_kg == 69.7
         assert set(rec.tags) == {"bent", "character2", "synthetic"}
         assert project.verify().ok
+        # nothing records where the project was built: it regenerates bit for bit anywhere
+        assert rec.source_path == ".staging/tiny_bent.c3d"
+        assert project.load_capture(rec).metadata.source_path == ".staging/tiny_bent.c3d"
+    assert str(tmp_path) not in (out / "gaitlab.db").read_bytes().decode("latin-1")
     arrays, info = load_truth(out, "tiny_bent")
     assert info["checks"]["root_residual_force_max_n"] < 1e-6
     assert info["checks"]["stance_slide_m"] < 0.005

@@ -796,9 +796,13 @@ class Project:
         cur = self.conn.execute(
             """INSERT INTO files(sha256, original_name, original_path, stored_path,
                    size_bytes, imported_at) VALUES (?, ?, ?, ?, ?, ?)""",
-            (sha, path.name, str(path.absolute()), stored_rel, size, self.clock()),
+            (sha, path.name, self.recorded_path(path), stored_rel, size, self.clock()),
         )
         return int(cur.lastrowid)
+
+    def recorded_path(self, path: Path) -> str:
+        """How an imported file's original location is recorded: its absolute path."""
+        return str(path.absolute())
 
     def add_derived_trial(
         self,

@@ -48,12 +48,13 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gaitlab.capture.model import Capture
 from gaitlab.database.atomic import remove_path
 from gaitlab.database.npz_file import npz_bytes
 from gaitlab.database.project import DB_NAME, Project
@@ -404,6 +405,23 @@ class ReproducibleProject(Project):
         self._tokens = getattr(self, "_tokens", 0) + 1
         return f"{self._tokens:012d}"
 
+    def recorded_path(self, path: Path) -> str:
+        """Files made inside the project (its staging folder) are recorded relative to
+        its root, so that the index does not depend on where the project is built."""
+        try:
+            return path.absolute().relative_to(self.root.absolute()).as_posix()
+        except ValueError:
+            return super().recorded_path(path)
+
+    def read_capture(self, path: Path) -> Capture:
+        """:func:`gaitlab.io.read_capture`, the capture's source named as
+        :meth:`recorded_path` records it."""
+        from gaitlab.io import read_capture
+
+        cap = read_capture(path)
+        return replace(cap, metadata=replace(cap.metadata,
+                                             source_path=self.recorded_path(Path(path))))
+
     def compact(self) -> None:
         """Rewrite the database file from its content alone (SQLite's ``VACUUM``), so
         that its bytes do not depend on how earlier writes left its pages (a row
@@ -520,7 +538,8 @@ def build_sample_project(out: str | Path | None = None, *, force: bool = False,
         for i, trial in enumerate(trials):
             yield Progress(float(done[i]), f"{trial.name}: motion, physics, C3D")
             res = generate_trial(trial, staging, cycles=cycles)
-            rec = project.import_capture_file(res.c3d_path, subject=trial.character,
+            rec = project.import_capture_file(res.c3d_path, read=project.read_capture,
+                                              subject=trial.character,
                                               name=trial.name)
             for tag in ("synthetic", trial.style, trial.character):
                 project.add_tag(rec, tag)
