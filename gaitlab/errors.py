@@ -7,12 +7,15 @@ can show it as one line, without a traceback.
 
 from __future__ import annotations
 
+import math
+import numbers
 from pathlib import Path
 
 __all__ = [
     "GaitlabError",
     "CaptureReadError",
     "ParameterError",
+    "check_number",
     "ProjectError",
     "DuplicateImportError",
     "JobCancelled",
@@ -41,6 +44,23 @@ class ParameterError(GaitlabError, ValueError):
         self.value = value
         self.expected = expected
         super().__init__(f"invalid {name}={value!r}: expected {expected}")
+
+
+def check_number(name: str, value: object, expected: str, *, low: float | None = None,
+                 high: float | None = None, strict_low: bool = False) -> None:
+    """Raise ``ParameterError(name, value, expected)`` unless ``value`` is a finite real
+    number with ``low <= value <= high`` (``low < value`` with ``strict_low``; a bound
+    left None is not checked)."""
+    try:
+        ok = isinstance(value, numbers.Real) and math.isfinite(value)
+    except TypeError:
+        ok = False
+    if ok and low is not None:
+        ok = value > low if strict_low else value >= low
+    if ok and high is not None:
+        ok = value <= high
+    if not ok:
+        raise ParameterError(name, value, expected)
 
 
 class ProjectError(GaitlabError):

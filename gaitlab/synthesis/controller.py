@@ -45,7 +45,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from gaitlab.errors import ParameterError
+from gaitlab.errors import ParameterError, check_number
 from gaitlab.model.skeleton import OPENSIM_GROUND, from_euler_zxy
 from gaitlab.synthesis.mujoco_model import MjCharacter
 from gaitlab.synthesis.normalisation import Morphology, denormalise, normalise
@@ -330,9 +330,7 @@ class ControllerSettings:
                      "com_stiffness", "com_damping", "pelvis_stiffness", "pelvis_damping",
                      "assist_stiffness", "assist_damping", "assist_rot_stiffness",
                      "assist_rot_damping"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
-                raise ParameterError(name, v, "a finite non-negative number")
+            check_number(name, getattr(self, name), "a finite non-negative number", low=0)
         if self.joint_stiffness <= 0:
             raise ParameterError("joint_stiffness", self.joint_stiffness, "a positive gain")
         if not (isinstance(self.balance_interval, int) and 1 <= self.balance_interval <= 50):
@@ -349,18 +347,15 @@ class ControllerSettings:
             raise ParameterError("controller mode", self.mode, "pd or whole_body")
         for name in ("joint_frequency_hz", "root_frequency_hz", "damping_ratio",
                      "contact_friction", "moment_arm_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
-                raise ParameterError(name, v, "a finite positive number")
+            check_number(name, getattr(self, name), "a finite positive number", low=0,
+                         strict_low=True)
         for name in ("actuator_gain", "contact_margin_m", "grf_ridge", "dynamics_weight",
                      "contact_weight", "contact_damping", "force_weight", "root_weight",
                      "min_tracking_weight", "stance_leg_weight", "sphere_ridge",
                      "release_load_fraction", "swing_contact_ridge",
                      "swing_contact_weight", "sphere_force_cap_bw", "landing_weight",
                      "landing_frequency_hz"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
-                raise ParameterError(name, v, "a finite non-negative number")
+            check_number(name, getattr(self, name), "a finite non-negative number", low=0)
         return self
 
     @property

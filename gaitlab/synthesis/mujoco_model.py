@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gaitlab.errors import ParameterError
+from gaitlab.errors import ParameterError, check_number
 from gaitlab.gravity import GRAVITY_M_S2
 from gaitlab.model.body_model import BodyModel, SegmentModel, Subject
 from gaitlab.model.skeleton import (
@@ -88,15 +88,14 @@ class ContactSettings:
     radius_m: float = SPHERE_RADIUS_M
 
     def validate(self) -> ContactSettings:
-        if not (np.isfinite(self.friction) and 0.1 <= self.friction <= 3.0):
-            raise ParameterError("friction", self.friction, "a coefficient between 0.1 and 3")
-        if not (np.isfinite(self.timeconst_s) and 0.001 <= self.timeconst_s <= 0.1):
-            raise ParameterError("contact timeconst", self.timeconst_s,
-                                 "a time constant between 0.001 and 0.1 s")
-        if not (np.isfinite(self.dampratio) and 0.1 <= self.dampratio <= 5.0):
-            raise ParameterError("contact dampratio", self.dampratio, "between 0.1 and 5")
-        if not (np.isfinite(self.radius_m) and 0.005 <= self.radius_m <= 0.05):
-            raise ParameterError("sphere radius", self.radius_m, "between 0.005 and 0.05 m")
+        check_number("friction", self.friction, "a coefficient between 0.1 and 3",
+                     low=0.1, high=3.0)
+        check_number("contact timeconst", self.timeconst_s,
+                     "a time constant between 0.001 and 0.1 s", low=0.001, high=0.1)
+        check_number("contact dampratio", self.dampratio, "between 0.1 and 5",
+                     low=0.1, high=5.0)
+        check_number("sphere radius", self.radius_m, "between 0.005 and 0.05 m",
+                     low=0.005, high=0.05)
         return self
 
 

@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gaitlab.errors import ParameterError
+from gaitlab.errors import ParameterError, check_number
 from gaitlab.model.skeleton import Skeleton, rot_y, rot_z
 from gaitlab.synthesis.mujoco_model import SPHERE_RADIUS_M, SoleCalibration
 
@@ -110,14 +110,13 @@ class ReferenceSettings:
     com_weight: float = 0.0
 
     def validate(self) -> ReferenceSettings:
-        if not (np.isfinite(self.penetration_m) and 0.0 <= self.penetration_m <= 0.02):
-            raise ParameterError("penetration", self.penetration_m, "between 0 and 0.02 m")
-        if not (np.isfinite(self.smooth_hz) and self.smooth_hz > 0):
-            raise ParameterError("smooth_hz", self.smooth_hz, "a positive cutoff in Hz")
-        if not (np.isfinite(self.com_weight) and self.com_weight >= 0):
-            raise ParameterError("com_weight", self.com_weight, "a non-negative weight")
-        if not (np.isfinite(self.root_weight) and self.root_weight > 0):
-            raise ParameterError("root_weight", self.root_weight, "a positive weight")
+        check_number("penetration", self.penetration_m, "between 0 and 0.02 m",
+                     low=0.0, high=0.02)
+        check_number("smooth_hz", self.smooth_hz, "a positive cutoff in Hz", low=0,
+                     strict_low=True)
+        check_number("com_weight", self.com_weight, "a non-negative weight", low=0)
+        check_number("root_weight", self.root_weight, "a positive weight", low=0,
+                     strict_low=True)
         return self
 
 
