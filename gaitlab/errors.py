@@ -14,6 +14,7 @@ from pathlib import Path
 __all__ = [
     "GaitlabError",
     "CaptureReadError",
+    "ModelReadError",
     "ParameterError",
     "check_number",
     "ProjectError",
@@ -29,6 +30,16 @@ class GaitlabError(Exception):
 
 class CaptureReadError(GaitlabError):
     """A capture file cannot be read: the message names the file and the problem."""
+
+    def __init__(self, path: str | Path, problem: str):
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+class ModelReadError(GaitlabError):
+    """A model file (an OpenSim .osim) cannot be used: the message names the file and
+    the problem (a missing body, an unsupported function, a malformed number...)."""
 
     def __init__(self, path: str | Path, problem: str):
         self.path = str(path)
