@@ -1,0 +1,280 @@
+"""The pose of an OpenSim model that best fits measured markers (inverse kinematics).
+
+OpenSim places a model's bodies by inverse kinematics: per frame, the coordinates that
+minimise the squared distances between the model's markers and the measured ones, the
+bodies held together by the joints.  Fitting each body alone to its own markers is not
+the same: three soft-tissue thigh markers turn a femur 5-6 degrees away from where the
+chain puts it (subject01_walk1 against OpenSim's IK), and the knee's axis with it.  This
+is that least-squares problem, solved per frame by Levenberg-Marquardt with a
+finite-difference Jacobian, all frames at once:
+
+* the root body (the child of the ground's joint) is free: it starts at the rigid fit
+  of its markers (:func:`gaitlab.model.opensim_joints.fit_bodies`) and moves by small
+  rotations and translations;
+* the coordinates solved are those of the joints on the way from the root to a body
+  that carries a measured marker, unless the model locks them; the others stay at their
+  default values (the gait2354 toes, which carry no marker);
+* every marker weighs the same (OpenSim's IK task weights are a setup file's, not the
+  model's); a marker unseen in a frame weighs nothing there;
+* the coordinates start from ``initial`` when given (e.g. gaitlab's own joint angles in
+  OpenSim's names), else from their defaults.
+
+Coordinates in the model's units (rad, m); positions in the markers' lab axes, m.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gaitlab.capture.model import Markers
+from gaitlab.errors import ModelReadError
+from gaitlab.model.opensim_joints import BodyPose, axis_rotations, child_pose, fit_bodies
+from gaitlab.model.opensim_model import GROUND, OsimJoint, OsimModel
+
+__all__ = ["ModelPose", "pose_model"]
+
+_STEP = 1e-6  # finite-difference step (rad, m)
+#: Frames solved together (a block's Jacobians: ~16 kB a frame for gait2354).
+BLOCK = 2048
+
+
+@dataclass(frozen=True, eq=False)
+class ModelPose:
+    """The model fitted to the markers, frame by frame.
+
+    coordinates: every coordinate of the joints below the root, ``(n,)`` (rad, m);
+    solved: those the fit solved (the others are the model's defaults); bodies: the
+    placed bodies (root and below); markers: the markers fitted; rms_m / max_m ``(n,)``:
+    root-mean-square and largest model-to-measured marker distance, m (NaN where the
+    root cannot be placed: fewer than three of its markers seen).
+    """
+
+    root: str
+    coordinates: dict[str, np.ndarray]
+    solved: tuple[str, ...]
+    bodies: dict[str, BodyPose]
+    markers: tuple[str, ...]
+    rms_m: np.ndarray
+    max_m: np.ndarray
+
+
+def _rotation_vectors(v: np.ndarray) -> np.ndarray:
+    """Rotations ``(n, 3, 3)`` of rotation vectors ``v (n, 3)`` (axis times angle, rad)."""
+    angle = np.linalg.norm(v, axis=1)
+    safe = np.where(angle > 0, angle, 1.0)
+    k = np.zeros((v.shape[0], 3, 3))
+    u = v / safe[:, None]
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -u[:, 2], u[:, 1], -u[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = u[:, 2], -u[:, 1], u[:, 0]
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def _tree(model: OsimModel) -> tuple[OsimJoint, list[OsimJoint]]:
+    """The root joint and the other joints below it, parents first."""
+    roots = [j for j in model.joints.values() if j.parent.body == GROUND]
+    if len(roots) != 1:
+        raise ModelReadError(model.path, f"{len(roots)} joints on the ground, one expected "
+                             "(a single tree of bodies)")
+    order: list[OsimJoint] = []
+    frontier = [roots[0].child.body]
+    while frontier:
+        body = frontier.pop(0)
+        for j in model.joints.values():
+            if j.parent.body == body:
+                order.append(j)
+                frontier.append(j.child.body)
+    return roots[0], order
+
+
+class _Problem:
+    """The least-squares problem: parameters per frame ``[rotation (3), translation (3),
+    solved coordinates]``, each a step from the current root pose and coordinates."""
+
+    def __init__(self, model: OsimModel, order: list[OsimJoint], root: str,
+                 names: tuple[str, ...], measured: np.ndarray, solved: tuple[str, ...]):
+        self.model = model
+        self.order = order
+        self.root = root
+        self.names = names
+        # bodies in the order of their markers (reproducible, unlike a set's)
+        self.local = {b: [] for b in dict.fromkeys(model.markers[k].body for k in names)}
+        self.slots = {b: [] for b in self.local}
+        for i, k in enumerate(names):
+            self.local[model.markers[k].body].append(model.markers[k].location)
+            self.slots[model.markers[k].body].append(i)
+        self.local = {b: np.stack(v) for b, v in self.local.items()}
+        self.seen = np.isfinite(measured).all(axis=2)
+        self.measured = np.where(self.seen[:, :, None], measured, 0.0)
+        self.solved = solved
+        # only the joints on the way to a marked body move a marker
+        needed: set[str] = set()
+        parent_joint = {j.child.body: j for j in order}
+        for b in self.local:
+            while b in parent_joint:
+                needed.add(parent_joint[b].name)
+                b = parent_joint[b].parent.body
+        self.chain = [j for j in order if j.name in needed]
+        # per coordinate, the chain joints from its own on whose poses it changes
+        below: dict[str, list[OsimJoint]] = {}
+        for k, j in enumerate(self.chain):
+            moved = {j.child.body}
+            sub = [j]
+            for later in self.chain[k + 1:]:
+                if later.parent.body in moved:
+                    moved.add(later.child.body)
+                    sub.append(later)
+            for c in j.coordinates:
+                below[c] = sub
+        self.below = below
+
+    def bodies(self, rot: np.ndarray, origin: np.ndarray, q: Mapping[str, np.ndarray],
+               every: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Root and chain bodies' poses (``every``: all the bodies below the root)."""
+        out = {self.root: (rot, origin)}
+        for j in (self.order if every else self.chain):
+            out[j.child.body] = child_pose(j, *out[j.parent.body], q)
+        return out
+
+    def residual(self, rot, origin, q, placed=None) -> np.ndarray:
+        """Model minus measured marker positions ``(n, 3 m)``, zero where unseen
+        (``placed``: the bodies already placed at these values)."""
+        if placed is None:
+            placed = self.bodies(rot, origin, q)
+        out = np.zeros_like(self.measured)
+        for b, loc in self.local.items():
+            r, t = placed[b]
+            out[:, self.slots[b], :] = (r @ loc.T).transpose(0, 2, 1) + t[:, None, :]
+        out = np.where(self.seen[:, :, None], out - self.measured, 0.0)
+        return out.reshape(out.shape[0], -1)
+
+    def stepped(self, rot, origin, q, x: np.ndarray):
+        """The pose after the parameter steps ``x (n, 6 + k)``."""
+        turn = _rotation_vectors(x[:, :3])
+        q2 = dict(q)
+        for k, c in enumerate(self.solved):
+            q2[c] = q[c] + x[:, 6 + k]
+        return rot @ turn, origin + x[:, 3:6], q2
+
+    def jacobian(self, rot, origin, q, r0: np.ndarray) -> np.ndarray:
+        """``d residual / d parameters`` ``(n, 3 m, 6 + k)`` by forward differences."""
+        n = rot.shape[0]
+        cols = []
+        for k in range(3):  # small turns of the root about its own axes
+            e = np.zeros(3)
+            e[k] = 1.0
+            turn = axis_rotations(e, np.full(n, _STEP))
+            cols.append(self.residual(rot @ turn, origin, q))
+        for k in range(3):
+            d = np.zeros(3)
+            d[k] = _STEP
+            cols.append(self.residual(rot, origin + d, q))
+        base = self.bodies(rot, origin, q)
+        for c in self.solved:
+            q2 = dict(q)
+            q2[c] = q[c] + _STEP
+            placed = dict(base)
+            for j in self.below[c]:  # only the bodies below the coordinate's joint move
+                placed[j.child.body] = child_pose(j, *placed[j.parent.body], q2)
+            cols.append(self.residual(rot, origin, q2, placed))
+        return (np.stack(cols, axis=2) - r0[:, :, None]) / _STEP
+
+
+def pose_model(model: OsimModel, markers: Markers,
+               initial: Mapping[str, np.ndarray] | None = None, *,
+               iterations: int = 40) -> ModelPose:
+    """Fit ``model`` to ``markers`` (positions m, any lab axes) frame by frame (see the
+    module); ``initial``: coordinate -> ``(n,)`` start values (rad, m).  Long captures
+    are solved in blocks of :data:`BLOCK` frames (the Jacobians of a block in memory)."""
+    n = markers.n_frames
+    if n <= BLOCK:
+        return _pose_block(model, markers, initial, iterations)
+    parts = []
+    for a in range(0, n, BLOCK):
+        b = min(a + BLOCK, n)
+        sub = replace(markers, positions=markers.positions[a:b],
+                      start_time_s=markers.start_time_s + a / markers.rate_hz)
+        init = None if initial is None else {k: np.asarray(v)[a:b]
+                                             for k, v in initial.items()}
+        parts.append(_pose_block(model, sub, init, iterations))
+    first = parts[0]
+    cat = np.concatenate
+    bodies = {b: BodyPose(b, cat([p.bodies[b].rotation for p in parts]),
+                          cat([p.bodies[b].origin for p in parts]), first.bodies[b].markers,
+                          cat([p.bodies[b].rms_m for p in parts])) for b in first.bodies}
+    return ModelPose(first.root, {c: cat([p.coordinates[c] for p in parts])
+                                  for c in first.coordinates}, first.solved, bodies,
+                     first.markers, cat([p.rms_m for p in parts]),
+                     cat([p.max_m for p in parts]))
+
+
+def _pose_block(model: OsimModel, markers: Markers,
+                initial: Mapping[str, np.ndarray] | None, iterations: int) -> ModelPose:
+    root_joint, order = _tree(model)
+    root = root_joint.child.body
+    n = markers.n_frames
+    names = tuple(k for k, m in model.markers.items() if k in markers.labels
+                  and (m.body == root or any(j.child.body == m.body for j in order)))
+    start = fit_bodies(model, markers, [root]).get(root)
+    if start is None:
+        raise ModelReadError(model.path, f"fewer than three of the root body {root}'s "
+                             "markers are in the capture: the model cannot be placed")
+    measured = markers.positions[:, [markers.index(k) for k in names], :]
+    q: dict[str, np.ndarray] = {}
+    for j in order:
+        for c in j.coordinates:
+            v = None if initial is None else initial.get(c)
+            q[c] = (np.array(v, dtype=float) if v is not None
+                    else np.full(n, model.coordinates[c].default))
+            q[c] = np.where(np.isfinite(q[c]), q[c], model.coordinates[c].default)
+    problem = _Problem(model, order, root, names, measured, ())
+    solved = tuple(c for j in problem.chain for c in j.coordinates
+                   if not model.coordinates[c].locked)
+    problem.solved = solved
+    good = np.isfinite(start.rotation).all(axis=(1, 2))
+    rot = np.where(good[:, None, None], start.rotation, np.eye(3))
+    origin = np.where(good[:, None], start.origin, 0.0)
+    r0 = problem.residual(rot, origin, q)
+    cost = np.sum(r0**2, axis=1)
+    damping = np.full(n, 1e-3)
+    p = 6 + len(solved)
+    for _ in range(iterations):
+        jac = problem.jacobian(rot, origin, q, r0)
+        jtj = np.einsum("nri,nrj->nij", jac, jac)
+        grad = np.einsum("nri,nr->ni", jac, r0)
+        diag = np.einsum("nii->ni", jtj)
+        a = jtj + (damping[:, None] * (diag + 1e-12))[:, :, None] * np.eye(p)
+        x = -np.linalg.solve(a, grad[:, :, None])[:, :, 0]
+        rot2, origin2, q2 = problem.stepped(rot, origin, q, x)
+        r2 = problem.residual(rot2, origin2, q2)
+        cost2 = np.sum(r2**2, axis=1)
+        better = cost2 < cost
+        gain = np.where(better, cost - cost2, 0.0)
+        rot = np.where(better[:, None, None], rot2, rot)
+        origin = np.where(better[:, None], origin2, origin)
+        for c in solved:
+            q[c] = np.where(better, q2[c], q[c])
+        r0 = np.where(better[:, None], r2, r0)
+        cost = np.where(better, cost2, cost)
+        damping = np.where(better, damping / 3.0, damping * 4.0)
+        if np.all(gain <= 1e-12 * (cost + 1e-12)):
+            break
+    placed = problem.bodies(rot, origin, q, every=True)
+    dist = np.linalg.norm(r0.reshape(n, -1, 3), axis=2)
+    seen = problem.seen
+    count = seen.sum(axis=1)
+    rms = np.sqrt(np.sum(dist**2, axis=1) / np.maximum(count, 1))
+    worst = np.max(np.where(seen, dist, 0.0), axis=1)
+    bad = ~good | (count == 0)
+    rms[bad] = worst[bad] = np.nan
+    bodies = {}
+    for b, (r, t) in placed.items():
+        r = np.where(bad[:, None, None], np.nan, r)
+        t = np.where(bad[:, None], np.nan, t)
+        bodies[b] = BodyPose(b, r, t, tuple(k for k in names if model.markers[k].body == b),
+                             rms)
+    coords = {c: np.where(bad, np.nan, v) for c, v in q.items()}
+    return ModelPose(root, coords, solved, bodies, names, rms, worst)

@@ -1,0 +1,154 @@
+"""An OpenSim model placed on markers (gaitlab.model.opensim_ik) and its joints located
+in the lab (gaitlab.model.opensim_joints), on subject01's scaled gait2354 model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gaitlab.analysis.analyze import canonical_markers, prepare_markers
+from gaitlab.capture.model import Markers
+from gaitlab.io import read_capture
+from gaitlab.io.mot_reader import read_opensim_motion
+from gaitlab.model.opensim_ik import pose_model
+from gaitlab.model.opensim_joints import (
+    BodyPose,
+    child_pose,
+    fit_bodies,
+    generalized_force,
+    locate_joint,
+)
+from gaitlab.model.opensim_model import read_osim
+from gaitlab.model.skeleton import OPENSIM_GROUND
+
+
+@pytest.fixture(scope="module")
+def data(shared_data):
+    f = shared_data / "opensim-gait2354"
+    model = read_osim(f / "subject01_simbody.osim")
+    raw = canonical_markers(read_capture(f / "subject01_walk1.trc"))
+    markers, _, _ = prepare_markers(raw, set(model.markers), 0.1, 6.0)
+    ik = read_opensim_motion(f / "subject01_walk1_ik.mot")
+    return model, markers, ik
+
+
+@pytest.fixture(scope="module")
+def pose(data):
+    """The model fitted to the measured markers, from its default pose."""
+    model, markers, _ = data
+    return pose_model(model, markers)
+
+
+def _opensim_pose(model, ik, time):
+    """OpenSim's IK solution (subject01_walk1_ik.mot) as coordinates and body poses in
+    canonical lab axes (OpenSim's ground is x forwards, y up, z right)."""
+    q = {}
+    for c in model.coordinates:
+        v = np.interp(time, ik.time, ik[c])
+        q[c] = v if c in ("pelvis_tx", "pelvis_ty", "pelvis_tz") else np.radians(v)
+    n = len(time)
+    poses = {"ground": (np.repeat(OPENSIM_GROUND[None], n, axis=0), np.zeros((n, 3)))}
+    for j in model.joints.values():
+        poses[j.child.body] = child_pose(j, *poses[j.parent.body], q)
+    return q, poses
+
+
+def test_recovers_a_known_pose(data):
+    """Markers put exactly where the model puts them at OpenSim's IK solution: the fit
+    finds that solution again, from the model's default pose."""
+    model, markers, ik = data
+    time = ik.time[::6]
+    q, poses = _opensim_pose(model, ik, time)
+    names = [k for k in model.markers if k in markers.labels]
+    pos = np.stack([poses[model.markers[k].body][0] @ model.markers[k].location
+                    + poses[model.markers[k].body][1] for k in names], axis=1)
+    synthetic = Markers(pos, tuple(names), tuple(names), 10.0)
+    pose = pose_model(model, synthetic)
+    assert np.nanmax(pose.rms_m) < 1e-6
+    # every coordinate moving a marked body, not the toes' (no marker on them)
+    assert "mtp_angle_r" not in pose.solved and len(pose.solved) == 15
+    for c in pose.solved:
+        np.testing.assert_allclose(pose.coordinates[c], q[c], atol=1e-5, err_msg=c)
+    np.testing.assert_allclose(pose.bodies["tibia_l"].origin, poses["tibia_l"][1], atol=1e-6)
+
+
+def test_against_opensim_inverse_kinematics(data, pose):
+    """On the measured markers (gaps filled, 6 Hz), against OpenSim's IK of the same
+    trial.  Reached: knee 1.95 / 1.50 degrees RMS, ankle 1.93 / 1.51; markers 19 mm RMS
+    on average.  The hip flexion differs by ~9 degrees: the pelvis' tilt, which OpenSim's
+    setup (its marker weights, not in the model) holds closer to the pelvis markers."""
+    model, markers, ik = data
+    t = markers.time
+    window = (t >= 0.4) & (t <= 1.6)
+    for c, limit in (("knee_angle_r", 2.2), ("knee_angle_l", 1.8), ("ankle_angle_r", 2.2),
+                     ("ankle_angle_l", 1.8), ("hip_adduction_r", 3.0),
+                     ("hip_adduction_l", 3.0)):
+        diff = np.degrees(pose.coordinates[c]) - np.interp(t, ik.time, ik[c])
+        assert np.sqrt(np.mean(diff[window] ** 2)) < limit, c
+    assert np.nanmean(pose.rms_m) < 0.021 and np.isfinite(pose.rms_m).all()
+    assert len(pose.markers) == 31 and set(pose.bodies) >= {"pelvis", "femur_r", "toes_l"}
+    # the same in blocks of frames (as a long capture is solved)
+    from gaitlab.model import opensim_ik
+
+    block = opensim_ik.BLOCK
+    try:
+        opensim_ik.BLOCK = 64
+        blocks = pose_model(model, markers)
+    finally:
+        opensim_ik.BLOCK = block
+    np.testing.assert_allclose(blocks.coordinates["knee_angle_l"],
+                               pose.coordinates["knee_angle_l"], atol=1e-7)
+
+
+def test_rigid_fit_of_one_body(data):
+    """Each body alone on its own markers (what the inverse kinematics starts the pelvis
+    from): three thigh markers put the femur 5-6 degrees from OpenSim's."""
+    model, markers, ik = data
+    fits = fit_bodies(model, markers, ["pelvis", "femur_r", "torso", "toes_r"])
+    assert set(fits) == {"pelvis", "femur_r", "torso"}  # no marker on the toes
+    assert fits["pelvis"].markers == ("R.ASIS", "L.ASIS", "V.Sacral")
+    assert np.nanmax(fits["pelvis"].rms_m) < 0.004
+    t = markers.time
+    window = (t >= 0.4) & (t <= 1.6)
+    _, poses = _opensim_pose(model, ik, t)
+    cos = np.einsum("ni,ni->n", fits["femur_r"].rotation[:, :, 2], poses["femur_r"][0][:, :, 2])
+    assert 4 < np.degrees(np.arccos(cos[window])).mean() < 7
+
+
+def test_knee_generalized_force_is_the_virtual_work(data, pose):
+    """The generalized force of the moving knee, for any wrench: the work the wrench does
+    on the tibia per unit of knee angle, by finite differences of the joint's transform
+    (the tibia's turn and the slide of the point the wrench acts at)."""
+    model, markers, _ = data
+    knee = model.joint("knee_l")
+    femur = pose.bodies["femur_l"]
+    geo = locate_joint(knee, femur, pose.coordinates)
+    rng = np.random.default_rng(4)
+    n = markers.n_frames
+    force = rng.normal(0, 300, (n, 3))
+    torque = rng.normal(0, 30, (n, 3))
+    centre = geo.point + rng.normal(0, 0.03, (n, 3))  # gaitlab's knee centre is elsewhere
+    q_knee = generalized_force(geo, "knee_angle_l", centre, force, torque)
+    eps = 1e-6
+    r0, o0 = child_pose(knee, femur.rotation, femur.origin, pose.coordinates)
+    moved = dict(pose.coordinates, knee_angle_l=pose.coordinates["knee_angle_l"] + eps)
+    r1, o1 = child_pose(knee, femur.rotation, femur.origin, moved)
+    np.testing.assert_allclose(r0, geo.child.rotation, atol=1e-12)
+    local = np.einsum("nji,nj->ni", r0, centre - o0)
+    shift = np.einsum("nij,nj->ni", r1, local) + o1 - centre
+    turn = r1 @ np.transpose(r0, (0, 2, 1))
+    angle = 0.5 * np.stack([turn[:, 2, 1] - turn[:, 1, 2], turn[:, 0, 2] - turn[:, 2, 0],
+                            turn[:, 1, 0] - turn[:, 0, 1]], axis=1)
+    work = (np.einsum("ni,ni->n", force, shift) + np.einsum("ni,ni->n", torque, angle)) / eps
+    np.testing.assert_allclose(q_knee, work, atol=1e-3 * np.abs(work).max())
+    # the knee's axis is the femur's z axis; its point slides ~1.3 cm per radian
+    np.testing.assert_allclose(geo.angular["knee_angle_l"], femur.rotation[:, :, 2], atol=1e-12)
+    slide = np.linalg.norm(geo.linear["knee_angle_l"], axis=1)
+    assert 0.005 < slide.mean() < 0.02
+
+
+def test_joint_on_an_unplaced_parent_is_refused(data):
+    model, _, _ = data
+    pelvis = BodyPose("pelvis", np.eye(3)[None], np.zeros((1, 3)), (), np.zeros(1))
+    with pytest.raises(ValueError, match="parent pose of pelvis, expected femur_r"):
+        locate_joint(model.joint("knee_r"), pelvis, {"knee_angle_r": np.zeros(1)})
