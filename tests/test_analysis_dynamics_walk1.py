@@ -10,7 +10,6 @@ OpenSim's InverseDynamicsTool (opensim_inverse_dynamics.sto, 0.4-1.6 s).
 from __future__ import annotations
 
 import json
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +29,7 @@ from gaitlab.io import read_capture
 from gaitlab.io.mot_reader import read_grf_file, read_opensim_motion
 from gaitlab.jobs import run_job
 from gaitlab.model.joint_centres import pelvis_frame
+from gaitlab.model.opensim_model import read_osim
 
 MASS = 72.6
 FLEXION = [f"{c}_{s}_moment" for c in ("hip_flexion", "knee_angle", "ankle_angle")
@@ -245,9 +245,13 @@ def _against_opensim(result, opensim_id, which="generalized_measured"):
 def test_joint_moments_against_opensim(walk1, opensim_id):
     """Targets RMSE <= 0.15 N·m/kg, r >= 0.9 for hip, knee and ankle flexion.
 
-    Reached: ankle 0.027/0.043 (r 0.999/0.998), right knee 0.097 (r 0.986) -- on target;
-    hip 0.199/0.206 (r 0.85), left knee 0.220 (r 0.89) -- not.  Why (measured against
-    OpenSim 4.6 on the same model, IK and GRF files; OpenSim is not a dependency):
+    With gaitlab's own (model-free, marker-defined) joints, reached: ankle 0.027/0.043
+    (r 0.999/0.998), right knee 0.097 (r 0.986) -- on target; hip 0.199/0.206 (r 0.85),
+    left knee 0.220 (r 0.89) -- not.  With the subject's scaled OpenSim model
+    (``--osim subject01_simbody.osim``, tests/test_analysis_osim_walk1.py) every one is
+    met: hip 0.100/0.118 (r 0.960/0.944), knee 0.037/0.124 (r 0.994/0.970), ankle
+    0.018/0.032 (r 1.000/0.999).  Why the defaults differ (measured against OpenSim 4.6
+    on the same model, IK and GRF files; OpenSim is not a dependency):
 
     * hip: not the projection -- gaitlab's hip_flexion axis is the pelvis z axis, within
       2.8 degrees of the model's, and projecting gaitlab's hip torques on the model's
@@ -256,12 +260,14 @@ def test_joint_moments_against_opensim(walk1, opensim_id):
       8 mm lateral to the scaled generic model's own centre relative to the same
       markers (30-33 mm in front of it in the lab, after OpenSim's IK pose).  Taken
       about the model's centre, gaitlab's torques give 0.090/0.100 (r 0.965/0.952); with
-      the model's centre in the analysis, see the next test.
+      the model's centre in the analysis, see the next test; ``--osim`` takes them about
+      the model's hip as its inverse kinematics places it (0.100/0.118).
     * knee: OpenSim's knee is a moving-centre joint (the tibia translates 1.3 cm per
       radian of knee angle, adding F . dp/dq to knee_angle_moment) and its axis is the
       femur's z axis, 3 (right) and 5.5 (left) degrees from gaitlab's marker-defined
       axes; with the model's axis, centre and coupling applied to gaitlab's knee loads,
-      0.035 right, 0.121 left.  The left-only rest is the reference file: OpenSim 4.6's
+      0.035 right, 0.121 left in OpenSim's IK pose, 0.037 / 0.124 in ``--osim``'s own.
+      The left-only rest is the reference file: OpenSim 4.6's
       InverseDynamicsTool re-run on the shipped model, IK, GRF and ExternalLoads (6 Hz,
       muscles excluded) reproduces opensim_inverse_dynamics.sto within 0.2-2 N·m RMS
       for the other hip, knee, ankle and lumbar moments but differs by 8.6 N·m RMS
@@ -290,33 +296,34 @@ def _model_hip_offsets(osim: Path) -> dict[str, list[float]]:
     """The scaled OpenSim model's hip centres in its own ASIS/sacrum markers' pelvis frame,
     as fractions of its ASIS width (the ``pelvis_offset`` centre method's unit).
 
-    Read from the .osim XML: the hip joints' pelvis offset frames and the pelvis markers'
-    locations, all in the pelvis body frame.  No value is tuned to the reference moments.
+    From the .osim (:func:`gaitlab.model.opensim_model.read_osim`): the hip joints'
+    pelvis offset frames and the pelvis markers' locations, all in the pelvis body
+    frame.  No value is tuned to the reference moments.
     """
-    root = ET.parse(osim).getroot()
-
-    def vec(text):
-        return np.array([float(v) for v in text.split()])
-
-    markers = {m.get("name"): vec(m.find("location").text) for m in root.iter("Marker")
-               if m.find("socket_parent_frame").text.endswith("pelvis")}
+    model = read_osim(osim)
+    markers = model.body_markers("pelvis")
     rot, origin = pelvis_frame(markers["R.ASIS"][None], markers["L.ASIS"][None],
                                markers["V.Sacral"][None])
     width = float(np.linalg.norm(markers["R.ASIS"] - markers["L.ASIS"]))
     out = {}
-    for joint in root.iter("CustomJoint"):
-        if joint.get("name") in ("hip_r", "hip_l"):
-            for frame in joint.iter("PhysicalOffsetFrame"):
-                if frame.find("socket_parent").text.endswith("/pelvis"):
-                    local = rot[0].T @ (vec(frame.find("translation").text) - origin[0])
-                    out[joint.get("name")[-1]] = list(local / width)
+    for side in "rl":
+        frame = model.joint(f"hip_{side}").parent
+        assert frame.body == "pelvis" and not frame.orientation.any()
+        out[side] = list(rot[0].T @ (frame.translation - origin[0]) / width)
     return out
 
 
 def test_hip_moment_difference_is_the_hip_centre(shared_data, tmp_path, walk1, opensim_id):
     """With the reference model's own hip centres (relative to the same pelvis markers)
     in place of the Harrington regression, the hip flexion moments meet the target: the
-    hip difference is where the two models put the hip, not the torque projection."""
+    hip difference is where the two models put the hip, not the torque projection.
+
+    Reached: right 0.094 (r 0.968), left 0.098 (r 0.948), against 0.199 / 0.206 (r 0.85)
+    with the regression.  Here the model's centres enter gaitlab's own analysis through
+    a marker set (``pelvis_offset``); ``--osim`` instead takes the loads about the
+    model's whole joints (centre and axes, the knee's moving centre included) as its
+    inverse kinematics places them: hip 0.100 / 0.118 (tests/test_analysis_osim_walk1.py).
+    """
     from gaitlab.model.markersets import load_markerset
 
     f = _folder(shared_data)

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitlab.errors import ModelReadError
+from gaitlab.analysis.analyze import AnalysisSettings
+from gaitlab.errors import ModelReadError, ParameterError
 from gaitlab.model.joint_centres import pelvis_frame
 from gaitlab.model.opensim_model import (
     Constant,
@@ -163,4 +164,36 @@ def test_bad_models(osim, tmp_path):
         assert re.search(problem, info.value.problem), (problem, info.value.problem)
     with pytest.raises(ModelReadError, match="cannot be read"):
         read_osim(tmp_path / "missing.osim")
+    with pytest.raises(ParameterError, match="osim_model"):
+        AnalysisSettings(osim_model=tmp_path / "missing.osim").validate()
 
+
+def test_a_stored_analysis_is_keyed_by_the_model_content(osim):
+    """A project keys an analysis by its settings: with a model, by the model's bytes."""
+    import hashlib
+
+    from gaitlab.analysis.trial import analysis_key
+
+    key = analysis_key(AnalysisSettings(osim_model=osim))
+    assert key["osim_model"] == {"path": str(osim),
+                                 "sha256": hashlib.sha256(osim.read_bytes()).hexdigest()}
+    assert read_osim(osim).sha256 == key["osim_model"]["sha256"]
+    assert "osim_model" not in analysis_key(AnalysisSettings())
+    assert "osim_model" not in AnalysisSettings().to_dict()  # records without unchanged
+
+
+def test_broken_model_is_refused_before_the_analysis(shared_data, osim, tmp_path, capsys):
+    """From the command line: one line naming the file, before any output is written."""
+    from gaitlab.cli.main import main
+
+    f = shared_data / "opensim-gait2354"
+    bad = _broken(osim, tmp_path, ('<CustomJoint name="knee_l">', '<BallJoint name="knee_l">'),
+                  ('</CustomJoint>\n\t\t\t\t<CustomJoint name="ankle_l">',
+                   '</BallJoint>\n\t\t\t\t<CustomJoint name="ankle_l">'))
+    out = tmp_path / "out"
+    code = main(["analyze", str(f / "subject01_walk1.trc"), "--out", str(out), "--grf",
+                 str(f / "subject01_walk1_grf.mot"), "--osim", str(bad), "--no-plots"])
+    assert code != 0
+    err = capsys.readouterr().err
+    assert str(bad) in err and "joint knee_l: unsupported joint type BallJoint" in err
+    assert not out.exists()

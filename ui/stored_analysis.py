@@ -219,7 +219,7 @@ def kinematics_settings(rec: AnalysisRecord, project=None):
     for k, v in (("dynamics", False), ("plots", False)):
         if k in names:
             kw[k] = v
-    for k in ("static", "grf", "external_loads"):
+    for k in ("static", "grf", "external_loads", "osim_model"):
         # a file that has moved since: the skeleton is rebuilt without it
         if isinstance(kw.get(k), str) and not Path(kw[k]).is_file():
             kw[k] = None

@@ -52,6 +52,8 @@ from gaitlab.model.skeleton import OPENSIM_GROUND, TOPOLOGY
 
 if TYPE_CHECKING:
     from gaitlab.analysis.calibration import Calibration
+    from gaitlab.analysis.dynamics_stage import DynamicsResult
+    from gaitlab.model.opensim_model import OsimModel
 
 __all__ = [
     "OPENSIM_COLUMNS",
@@ -123,6 +125,12 @@ class AnalysisSettings:
     computed for the report alone (the other structure's comparison, the estimate's
     checks and comparisons against the plates, summary.json); the result's ``model``
     then has no structure comparison and ``other_angles`` is None.
+    osim_model: a scaled OpenSim model (.osim) of the subject: the generalized forces of
+    its hip, knee and ankle joints are then taken in the model's joint
+    definitions -- the model placed on the markers by inverse kinematics,
+    gaitlab's joint loads taken about its joint points and on its axes
+    (:mod:`gaitlab.analysis.model_joints`); None: gaitlab's own joints.  Only the
+    dynamics use it (without them it is not read).
     """
 
     out_dir: str | Path | None = None
@@ -142,6 +150,7 @@ class AnalysisSettings:
     plots: bool = True
     calibration: Calibration | None = None
     outputs: str = "all"
+    osim_model: str | Path | None = None
 
     def validate(self) -> AnalysisSettings:
         """Raise :class:`ParameterError` naming the first unusable setting."""
@@ -184,6 +193,9 @@ class AnalysisSettings:
                                                      self.plate_cutoff_hz > 0):
             raise ParameterError("plate_cutoff_hz", self.plate_cutoff_hz,
                                  "a positive frequency in Hz")
+        if self.osim_model is not None and not Path(self.osim_model).is_file():
+            raise ParameterError("osim_model", str(self.osim_model),
+                                 "an existing OpenSim model file (.osim)")
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -200,6 +212,8 @@ class AnalysisSettings:
             d["static"] = self.calibration.source
         if self.outputs == "all":
             del d["outputs"]
+        if self.osim_model is None:
+            del d["osim_model"]  # (the records of analyses without a model unchanged)
         del d["calibration"]
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in d.items()}
 
@@ -416,6 +430,28 @@ def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
     return {key: round(float(v), k) for key, v in d.items()}
 
 
+def _in_model_joints(model: OsimModel, settings: AnalysisSettings, raw: Markers,
+                     coords: dict[str, np.ndarray], dyn: DynamicsResult
+                     ) -> tuple[DynamicsResult, dict[str, Any], str]:
+    """The dynamics with the generalized forces in the OpenSim ``model``'s joint
+    definitions, the record of it (model.json, summary.json) and its assumption line.
+    The model's markers are prepared as the analysis' own (gaps, filter)."""
+    from gaitlab.analysis.model_joints import in_model_joints, model_joints
+
+    prepared, _, _ = _prepare(raw, set(model.markers), settings)
+    mj = model_joints(model, prepared, coords)
+    gen = in_model_joints(mj, dyn.loads, dyn.generalized)
+    gen_m = (None if dyn.generalized_measured is None
+             else in_model_joints(mj, dyn.lab.loads, dyn.generalized_measured))
+    record = mj.to_dict()
+    ik = record["inverse_kinematics"]
+    note = (f"joint moments of {', '.join(mj.joints) or 'no joint'} in the joint "
+            f"definitions of {Path(model.path).name} ({', '.join(mj.columns)}): the model "
+            f"placed on {len(mj.pose.markers)} markers by inverse kinematics (RMS "
+            f"{ik['marker_rms_mm']} mm), gaitlab's joint loads taken about its joints")
+    return replace(dyn, generalized=gen, generalized_measured=gen_m), record, note
+
+
 # --------------------------------------------------------------------------- the job
 def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = None, *,
             read_s: float | None = None) -> Job[AnalysisResult]:
@@ -426,10 +462,17 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     long the caller took to read a given capture (for ``timings_s``).
     A generator: yields :class:`~gaitlab.jobs.Progress`, returns an
     :class:`AnalysisResult`.  Raises :class:`ParameterError` for unusable settings,
-    :class:`LegsNotReconstructable` when the legs' centres cannot be built.
+    :class:`LegsNotReconstructable` when the legs' centres cannot be built,
+    :class:`~gaitlab.errors.ModelReadError` for an ``osim_model`` it cannot use (before
+    any work).
     """
     settings = (settings or AnalysisSettings()).validate()
     timings: dict[str, float] = {}
+    osim = None
+    if settings.osim_model is not None and settings.dynamics:
+        from gaitlab.model.opensim_model import read_osim
+
+        osim = read_osim(settings.osim_model)  # a broken model refused before the work
     clock = time_module.perf_counter()
     if isinstance(capture, str | Path):
         yield Progress(0.0, "reading")
@@ -444,6 +487,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     yield Progress(0.02, "markers")
     clock = time_module.perf_counter()
     markers = canonical_markers(capture)
+    raw_markers = markers
     cal = settings.calibration
     static_cap = _load_static(settings)
     static_markers = canonical_markers(static_cap) if static_cap is not None else None
@@ -555,6 +599,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
 
     # Dynamics: support from the kinematics, the plates' mass, GRF and inverse dynamics.
     dyn = None
+    model_use = None
     plate_mass = None
     t_dyn = 0.0
     lab = capture.lab_frame
@@ -607,6 +652,11 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
                            plate_cutoff_hz=settings.plate_cutoff_hz,
                            measured_feet=(measured_feet if settings.plate_cutoff_hz is None
                                           else None), report=report)
+        if osim is not None:
+            yield Progress(0.8, "the OpenSim model's joints")
+            model_use = _in_model_joints(osim, settings, raw_markers, coords, dyn)
+            dyn = model_use[0]
+            assumptions.append(model_use[2])
         t_dyn = time_module.perf_counter() - clock
     assumptions[subject_notes_at:subject_notes_at] = list(subject.notes)
     timings["model"] = t_model
@@ -669,6 +719,8 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
             "ground_axes_in_file_axes": np.round(ground_in_original, 6).tolist(),
         },
     }
+    if model_use is not None:
+        model["osim_model"] = model_use[1]
     files: dict[str, str] = {}
     summary: dict[str, Any] = {}
     if settings.out_dir is not None:
@@ -704,6 +756,8 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
 
         summary = dynamics_summary(dyn, subject, plate_mass, settings, source, timings,
                                    keep, files)
+        if model_use is not None:
+            summary["osim_model"] = model_use[1]
         if settings.out_dir is not None:
             summary["files"] = sorted(set(summary["files"]) | {"summary.json"})
             atomic_write_text(Path(settings.out_dir) / "summary.json",

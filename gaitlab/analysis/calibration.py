@@ -14,6 +14,10 @@ cutoff) it was computed with.  When a trial's analysis would choose another mark
 (its labels differ) or its settings differ, the analysis calibrates again from the
 static markers the calibration keeps, so the result never depends on which trial the
 calibration was made with.
+
+A scaled OpenSim model (``settings.osim_model``) takes no part in a calibration: it is
+placed on each trial's own markers after the inverse dynamics, so one calibration
+serves the analyses with any model or none.
 """
 
 from __future__ import annotations

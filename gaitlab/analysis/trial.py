@@ -46,6 +46,12 @@ def analysis_key(settings: AnalysisSettings) -> dict[str, Any]:
     d = replace(settings, out_dir=None).to_dict()
     if isinstance(settings.static, Capture):
         d["static"] = {"sha256": settings.static.metadata.sha256}
+    if settings.osim_model is not None and settings.dynamics:
+        from gaitlab.model.opensim_model import read_osim
+
+        # the model by content too: an edited model is another analysis
+        d["osim_model"] = {"path": str(settings.osim_model),
+                           "sha256": read_osim(settings.osim_model).sha256}
     d.pop("out_dir", None)
     d["gaitlab_version"] = __version__
     return d

@@ -24,6 +24,7 @@ Only the OpenSim 4 layout (a ``JointSet`` of joints with sockets) is read; a 3.x
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -293,7 +294,8 @@ class OsimJoint:
 
 @dataclass(frozen=True, eq=False)
 class OsimModel:
-    """An OpenSim model as read from ``path`` (see the module)."""
+    """An OpenSim model as read from ``path`` (see the module); sha256: the hash of the
+    file's bytes (what a stored analysis made with it is keyed by)."""
 
     path: str
     name: str
@@ -301,6 +303,7 @@ class OsimModel:
     markers: dict[str, OsimMarker]
     joints: dict[str, OsimJoint]
     coordinates: dict[str, OsimCoordinate] = field(default_factory=dict)
+    sha256: str = ""
 
     @property
     def total_mass_kg(self) -> float:
@@ -374,9 +377,11 @@ class _Reader:
 
     def read(self) -> OsimModel:
         try:
-            root = ET.parse(self.path).getroot()
+            data = self.path.read_bytes()
         except OSError as exc:
             raise self.fail(f"cannot be read ({exc.strerror or exc})") from None
+        try:
+            root = ET.fromstring(data)
         except ET.ParseError as exc:
             raise self.fail(f"not well-formed XML ({exc})") from None
         model = root.find("Model")
@@ -387,7 +392,7 @@ class _Reader:
         coords: dict[str, OsimCoordinate] = {}
         joints = self.joints(model, bodies, coords)
         return OsimModel(str(self.path), model.get("name") or self.path.stem, bodies,
-                         markers, joints, coords)
+                         markers, joints, coords, hashlib.sha256(data).hexdigest())
 
     def bodies(self, model: ET.Element) -> dict[str, OsimBody]:
         out: dict[str, OsimBody] = {}

@@ -2,7 +2,9 @@
 
 Writes model.json and joint_angles.mot (kinematics), support.csv, grf_estimated.mot
 (+ .xml), inverse_dynamics.sto, inverse_dynamics_measured.sto (with plates or --grf),
-summary.json and the PNG plots grf.png and joint_torques.png (dynamics).
+summary.json and the PNG plots grf.png and joint_torques.png (dynamics).  With
+``--osim MODEL`` the hip, knee and ankle moments are taken in that OpenSim model's
+joint definitions (model.json and summary.json say which joints).
 """
 
 from __future__ import annotations
@@ -50,6 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default="smooth_transition",
                         help="how the estimated GRF is shared between the feet in double "
                              "support (default smooth_transition)")
+    parser.add_argument("--osim", metavar="MODEL", dest="osim",
+                        help="scaled OpenSim model (.osim) of the subject: the hip, knee "
+                             "and ankle moments in its joint definitions (placed on "
+                             "the markers by inverse kinematics)")
     parser.add_argument("--no-plots", action="store_true", dest="no_plots",
                         help="do not draw grf.png and joint_torques.png")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -82,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         markerset=args.markerset, static=args.static, dof=args.dof,
         cutoff_hz=None if not args.cutoff else args.cutoff, grf=args.grf,
         external_loads=args.external_loads, distribution=args.distribution,
-        plots=not args.no_plots,
+        plots=not args.no_plots, osim_model=args.osim,
     ).validate()
     bar = ProgressBar("analyze", stream=sys.stderr)
     try:

@@ -1,0 +1,159 @@
+"""Joint moments in a scaled OpenSim model's joint definitions (``--osim MODEL``).
+
+gaitlab's own joints are defined by the markers (regression hip centres, knee and ankle
+axes through the epicondyles and malleoli); a researcher with a scaled OpenSim model of
+the subject may want the moments about that model's joints instead, as OpenSim's
+InverseDynamicsTool reports them.  Here the model is placed on the markers by inverse
+kinematics (:func:`gaitlab.model.opensim_ik.pose_model`, started from gaitlab's joint
+angles), each of its joints located in the lab (:func:`gaitlab.model.opensim_joints.
+locate_joint`), and the generalized force of every coordinate of a model joint that
+matches a gaitlab joint is computed from gaitlab's load at that joint
+(:func:`gaitlab.model.opensim_joints.generalized_force`): the same force and torque,
+taken about the model's joint point and projected on the model's axes, plus the power
+of the force on the joint point's own motion (the gait2354 knee's rolling tibia).
+
+A model joint matches the gaitlab joint whose OpenSim coordinates include all of its
+own (gait2354: hip_r and hip_flexion/adduction/rotation_r, knee_r and knee_angle_r,
+ankle_r and ankle_angle_r); joints of coordinates gaitlab does not write (subtalar,
+mtp) have no column to take.  The loads themselves -- segment masses and inertia, the
+chain's recursion, the ground reactions -- stay gaitlab's, and so do the generalized
+forces of the other coordinates.
+
+Only the joints between the pelvis and the feet take the model's definitions
+(:data:`SUPPORT_JOINTS`): the ground reaction passes through them and dominates their
+load, so the moment about the model's joint is the reaction's about that joint.  Above
+the pelvis the load is the segments' own weight and inertia, placed by gaitlab's
+segment model relative to gaitlab's joint centre; about another point (the gait2354
+back joint sits 47 mm behind gaitlab's lumbar centre) the upper body's weight would act
+with a moment arm neither model has -- on subject01_walk1 the lumbar extension moment
+would move 15 N·m (0.08 to 0.21 N·m/kg from OpenSim's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gaitlab.analysis.generalized_forces import column_name
+from gaitlab.capture.model import Markers
+from gaitlab.dynamics.newton_euler import JointLoads
+from gaitlab.model.opensim_ik import ModelPose, pose_model
+from gaitlab.model.opensim_joints import JointGeometry, generalized_force, locate_joint
+from gaitlab.model.opensim_model import OsimModel
+from gaitlab.model.skeleton import TOPOLOGY
+
+__all__ = ["ModelJoints", "model_joints", "in_model_joints", "matching_joints",
+           "LINEAR_COORDINATES", "SUPPORT_JOINTS"]
+
+#: gaitlab's coordinates in metres (the others are angles, degrees in its outputs).
+LINEAR_COORDINATES = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
+
+
+def _support_joints() -> tuple[str, ...]:
+    """gaitlab's joints on the way from each foot up to the pelvis (see the module)."""
+    by_child = {spec.child: spec for spec in TOPOLOGY}
+    out: list[str] = []
+    for foot in ("foot_r", "foot_l"):
+        seg = foot
+        while seg in by_child:
+            out.append(by_child[seg].name)
+            seg = by_child[seg].parent
+    return tuple(spec.name for spec in TOPOLOGY if spec.name in out)
+
+
+#: The joints that take a model's definitions: hip, knee and ankle of both legs.
+SUPPORT_JOINTS = _support_joints()
+
+
+def matching_joints(model: OsimModel) -> dict[str, str]:
+    """gaitlab joint -> the model joint whose coordinates it has (see the module)."""
+    out: dict[str, str] = {}
+    for spec in TOPOLOGY:
+        if not spec.coordinates or spec.name not in SUPPORT_JOINTS:
+            continue
+        for j in model.joints.values():
+            if j.coordinates and j.axes and set(j.coordinates) <= set(spec.coordinates):
+                out[spec.name] = j.name
+                break
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ModelJoints:
+    """The model placed on one motion and its matching joints located in the lab.
+
+    joints: gaitlab joint -> model joint; geometry: gaitlab joint -> its model joint's
+    :class:`~gaitlab.model.opensim_joints.JointGeometry`; pose: the inverse kinematics.
+    """
+
+    model: OsimModel
+    pose: ModelPose
+    joints: dict[str, str]
+    geometry: dict[str, JointGeometry]
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The generalized-force columns taken in the model's joint definitions."""
+        return tuple(column_name(c) for g in self.joints.values()
+                     for c in self.model.joint(g).coordinates)
+
+    def to_dict(self) -> dict[str, Any]:
+        """What model.json and summary.json record of the model and its use."""
+        rms = self.pose.rms_m
+        return {
+            "path": self.model.path,
+            "sha256": self.model.sha256,
+            "name": self.model.name,
+            "mass_kg": round(self.model.total_mass_kg, 4),
+            "joints": dict(self.joints),
+            "columns": list(self.columns),
+            "inverse_kinematics": {
+                "markers": list(self.pose.markers),
+                "coordinates_solved": list(self.pose.solved),
+                "marker_rms_mm": None if not np.isfinite(rms).any()
+                else round(float(np.nanmean(rms)) * 1000, 2),
+                "marker_max_mm": None if not np.isfinite(self.pose.max_m).any()
+                else round(float(np.nanmax(self.pose.max_m)) * 1000, 2),
+            },
+        }
+
+
+def model_joints(model: OsimModel, markers: Markers,
+                 coordinates_deg: Mapping[str, np.ndarray]) -> ModelJoints:
+    """Place ``model`` on ``markers`` (canonical lab axes, m, gaps filled and filtered as
+    the analysis' own) and locate its joints that match gaitlab's; ``coordinates_deg``:
+    gaitlab's joint angles in OpenSim's names (degrees), the inverse kinematics' start."""
+    start = {k: (np.asarray(v, float) if k in LINEAR_COORDINATES
+                 else np.radians(np.asarray(v, float)))
+             for k, v in coordinates_deg.items()}
+    pose = pose_model(model, markers, start)
+    joints = {}
+    geometry = {}
+    for ours, theirs in matching_joints(model).items():
+        j = model.joint(theirs)
+        parent = pose.bodies.get(j.parent.body)
+        if parent is None:
+            continue  # its parent is not below the placed root
+        joints[ours] = theirs
+        geometry[ours] = locate_joint(j, parent, pose.coordinates)
+    return ModelJoints(model, pose, joints, geometry)
+
+
+def in_model_joints(mj: ModelJoints, loads: JointLoads,
+                    generalized: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``generalized`` (gaitlab's generalized forces of ``loads``) with the columns of
+    the model's matching joints recomputed in the model's definitions (see the module);
+    the other columns are the same arrays."""
+    out = dict(generalized)
+    for ours, geo in mj.geometry.items():
+        load = loads.joints.get(ours)
+        if load is None:
+            continue
+        for c in mj.model.joint(mj.joints[ours]).coordinates:
+            name = column_name(c)
+            if name in out:
+                out[name] = generalized_force(geo, c, load.centre, load.force, load.torque)
+    return out

@@ -1,0 +1,143 @@
+"""``gaitlab analyze --osim``: subject01_walk1's joint moments in the joint definitions of
+its scaled OpenSim model (subject01_simbody.osim), against OpenSim's InverseDynamicsTool
+(opensim_inverse_dynamics.sto, 0.4-1.6 s, measured GRF).
+
+Targets (issue 4): hip, knee and ankle flexion RMSE <= 0.15 N·m/kg and r >= 0.9, both
+sides.  Without the model (gaitlab's marker-defined joints, see
+tests/test_analysis_dynamics_walk1.py) the hips (0.199 / 0.206) and the left knee (0.220)
+miss them; with it every one is met.  Nothing here is tuned to the reference moments:
+the model is placed on the markers by plain least squares (every marker weighing the
+same) and gaitlab's joint loads are only taken about the model's joints.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from gaitlab.analysis.analyze import AnalysisSettings, analyze
+from gaitlab.cli.main import main
+from gaitlab.evaluation.comparisons import compare_moments
+from gaitlab.io.mot_reader import read_opensim_motion
+from gaitlab.jobs import run_job
+
+MASS = 72.6
+FLEXION = [f"{c}_{s}_moment" for c in ("hip_flexion", "knee_angle", "ankle_angle")
+           for s in "rl"]
+
+
+def _folder(shared_data: Path) -> Path:
+    return shared_data / "opensim-gait2354"
+
+
+@pytest.fixture(scope="module")
+def with_model(shared_data, tmp_path_factory) -> Path:
+    """The command line with --osim (and the trial's GRF, ExternalLoads, static trial)."""
+    f = _folder(shared_data)
+    out = tmp_path_factory.mktemp("walk1_osim")
+    code = main(["analyze", str(f / "subject01_walk1.trc"), "--out", str(out), "--static",
+                 str(f / "subject01_static.trc"), "--grf", str(f / "subject01_walk1_grf.mot"),
+                 "--external-loads", str(f / "subject01_walk1_grf.xml"), "--osim",
+                 str(f / "subject01_simbody.osim"), "--no-plots", "--json"])
+    assert code == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def without_model(shared_data, tmp_path_factory) -> Path:
+    """The same analysis without the model (only the files OpenSim's tools write)."""
+    f = _folder(shared_data)
+    out = tmp_path_factory.mktemp("walk1_default")
+    run_job(analyze(f / "subject01_walk1.trc", AnalysisSettings(
+        out_dir=out, static=f / "subject01_static.trc", grf=f / "subject01_walk1_grf.mot",
+        external_loads=f / "subject01_walk1_grf.xml", plots=False, outputs="motion")))
+    return out
+
+
+@pytest.fixture(scope="module")
+def opensim_id(shared_data):
+    return read_opensim_motion(_folder(shared_data) / "opensim_inverse_dynamics.sto")
+
+
+def _against_opensim(sto: Path, opensim_id, names=FLEXION):
+    got = read_opensim_motion(sto)
+    return compare_moments(got.time, {n: got[n] for n in names}, opensim_id.time,
+                           {n: opensim_id[n] for n in names}, MASS, names=names,
+                           window_s=(0.4, 1.6))
+
+
+def test_flexion_moments_against_opensim(with_model, without_model, opensim_id):
+    """Reached with the model (RMSE N·m/kg, r): hip 0.100 (0.960) / 0.118 (0.944), knee
+    0.037 (0.994) / 0.124 (0.970), ankle 0.018 (1.000) / 0.032 (0.999), right / left;
+    without it: hip 0.199 / 0.206, knee 0.097 / 0.220, ankle 0.027 / 0.043.
+
+    Why the left knee stays the furthest: the reference file's own left knee moment
+    (see tests/test_analysis_dynamics_walk1.py: re-running OpenSim 4.6 on the shipped
+    files gives a left knee 8.6 N·m RMS from it, the other moments within 2 N·m).
+    """
+    cmp_ = _against_opensim(with_model / "inverse_dynamics_measured.sto", opensim_id)
+    for name in FLEXION:  # the issue's target, every one
+        assert cmp_.rmse_per_kg(name) <= 0.15 and cmp_.r(name) >= 0.9, name
+    reached = {"hip_flexion_r_moment": (0.11, 0.95), "hip_flexion_l_moment": (0.13, 0.93),
+               "knee_angle_r_moment": (0.045, 0.99), "knee_angle_l_moment": (0.135, 0.96),
+               "ankle_angle_r_moment": (0.025, 0.995), "ankle_angle_l_moment": (0.04, 0.995)}
+    for name, (rmse, r) in reached.items():
+        assert cmp_.rmse_per_kg(name) < rmse and cmp_.r(name) > r, name
+    base = _against_opensim(without_model / "inverse_dynamics_measured.sto", opensim_id)
+    for name in ("hip_flexion_r_moment", "hip_flexion_l_moment", "knee_angle_r_moment",
+                 "knee_angle_l_moment"):
+        assert cmp_.rmse_per_kg(name) < base.rmse_per_kg(name) - 0.04, name
+    # the other two hip coordinates take the model's axes too, and are no worse
+    others = ["hip_adduction_r_moment", "hip_adduction_l_moment", "hip_rotation_r_moment",
+              "hip_rotation_l_moment"]
+    cmp_o = _against_opensim(with_model / "inverse_dynamics_measured.sto", opensim_id, others)
+    base_o = _against_opensim(without_model / "inverse_dynamics_measured.sto", opensim_id,
+                              others)
+    for name in others:
+        assert cmp_o.rmse_per_kg(name) < base_o.rmse_per_kg(name) + 0.005, name
+
+
+def _columns(sto: Path) -> dict[str, list[str]]:
+    lines = sto.read_text().splitlines()
+    h = lines.index("endheader")
+    names = lines[h + 1].split("\t")
+    rows = [ln.split("\t") for ln in lines[h + 2:]]
+    return {n: [r[k] for r in rows] for k, n in enumerate(names)}
+
+
+def test_only_the_model_joints_change(with_model, without_model):
+    """Both inverse-dynamics files carry the model's hip, knee and ankle moments; every
+    other column (pelvis residuals, lumbar, arms, the 38-dof knees' and ankles' other
+    components) is gaitlab's own, to the last digit."""
+    summary = json.loads((with_model / "summary.json").read_text())
+    taken = set(summary["osim_model"]["columns"])
+    assert taken == {f"{c}_{s}_moment" for s in "rl" for c in (
+        "hip_flexion", "hip_adduction", "hip_rotation", "knee_angle", "ankle_angle")}
+    for name in ("inverse_dynamics.sto", "inverse_dynamics_measured.sto"):
+        a, b = _columns(with_model / name), _columns(without_model / name)
+        assert list(a) == list(b), name
+        for col in a:
+            if col in taken:
+                assert a[col] != b[col], (name, col)
+            else:
+                assert a[col] == b[col], (name, col)
+
+
+def test_records(with_model):
+    """summary.json and model.json say which model and which joints took its geometry."""
+    summary = json.loads((with_model / "summary.json").read_text())
+    model = json.loads((with_model / "model.json").read_text())
+    rec = summary["osim_model"]
+    assert model["osim_model"] == rec
+    assert rec["path"].endswith("subject01_simbody.osim") and rec["mass_kg"] == 72.6
+    assert rec["joints"] == {j: j for j in ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l",
+                                            "ankle_l")}
+    ik = rec["inverse_kinematics"]
+    assert len(ik["markers"]) == 31 and "knee_angle_l" in ik["coordinates_solved"]
+    assert 15 < ik["marker_rms_mm"] < 25  # reached 19.4 mm
+    for doc in (summary, model):
+        assert doc["settings"]["osim_model"] == rec["path"]
+    assert any("joint definitions of subject01_simbody.osim" in a
+               for a in model["assumptions"])
