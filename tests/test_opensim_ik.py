@@ -100,6 +100,25 @@ def test_against_opensim_inverse_kinematics(data, pose):
                                pose.coordinates["knee_angle_l"], atol=1e-7)
 
 
+def test_unseen_markers(data, pose):
+    """A marker missing for a while weighs nothing there; a frame where the pelvis cannot
+    be placed (fewer than three of its markers) is undefined, the others are not."""
+    model, markers, _ = data
+    pos = markers.positions.copy()
+    pos[10:30, markers.index("R.Thigh.Front")] = np.nan
+    pos[40:50, [markers.index(k) for k in ("R.Heel", "R.Toe.Tip", "R.Midfoot.Sup")]] = np.nan
+    pos[5, markers.index("V.Sacral")] = np.nan
+    gappy = pose_model(model, Markers(pos, markers.labels, markers.raw_labels,
+                                      markers.rate_hz))
+    assert np.isnan(gappy.rms_m[5]) and np.isnan(gappy.coordinates["knee_angle_r"][5])
+    assert np.isnan(gappy.bodies["tibia_r"].origin[5]).all()
+    rest = np.ones(markers.n_frames, bool)
+    rest[5] = False
+    for c in ("hip_flexion_r", "knee_angle_r", "ankle_angle_r"):
+        diff = np.degrees(gappy.coordinates[c] - pose.coordinates[c])[rest]
+        assert np.isfinite(diff).all() and np.abs(diff).max() < 3.0, c
+
+
 def test_rigid_fit_of_one_body(data):
     """Each body alone on its own markers (what the inverse kinematics starts the pelvis
     from): three thigh markers put the femur 5-6 degrees from OpenSim's."""

@@ -5,8 +5,8 @@ minimise the squared distances between the model's markers and the measured ones
 bodies held together by the joints.  Fitting each body alone to its own markers is not
 the same: three soft-tissue thigh markers turn a femur 5-6 degrees away from where the
 chain puts it (subject01_walk1 against OpenSim's IK), and the knee's axis with it.  This
-is that least-squares problem, solved per frame by Levenberg-Marquardt with a
-finite-difference Jacobian, all frames at once:
+is that least-squares problem, solved per frame by Levenberg-Marquardt with the
+chain's analytic Jacobian, all frames of a block at once:
 
 * the root body (the child of the ground's joint) is free: it starts at the rigid fit
   of its markers (:func:`gaitlab.model.opensim_joints.fit_bodies`) and moves by small
@@ -31,12 +31,12 @@ import numpy as np
 
 from gaitlab.capture.model import Markers
 from gaitlab.errors import ModelReadError
-from gaitlab.model.opensim_joints import BodyPose, axis_rotations, child_pose, fit_bodies
+from gaitlab.model.opensim_joints import BodyPose, child_pose, fit_bodies, locate_joint
 from gaitlab.model.opensim_model import GROUND, OsimJoint, OsimModel
 
 __all__ = ["ModelPose", "pose_model"]
 
-_STEP = 1e-6  # finite-difference step (rad, m)
+_TOLERANCE = 1e-7  # largest step of a converged frame (rad, m)
 #: Frames solved together (a block's Jacobians: ~16 kB a frame for gait2354).
 BLOCK = 2048
 
@@ -95,7 +95,7 @@ class _Problem:
     solved coordinates]``, each a step from the current root pose and coordinates."""
 
     def __init__(self, model: OsimModel, order: list[OsimJoint], root: str,
-                 names: tuple[str, ...], measured: np.ndarray, solved: tuple[str, ...]):
+                 names: tuple[str, ...], measured: np.ndarray):
         self.model = model
         self.order = order
         self.root = root
@@ -109,7 +109,6 @@ class _Problem:
         self.local = {b: np.stack(v) for b, v in self.local.items()}
         self.seen = np.isfinite(measured).all(axis=2)
         self.measured = np.where(self.seen[:, :, None], measured, 0.0)
-        self.solved = solved
         # only the joints on the way to a marked body move a marker
         needed: set[str] = set()
         parent_joint = {j.child.body: j for j in order}
@@ -118,7 +117,9 @@ class _Problem:
                 needed.add(parent_joint[b].name)
                 b = parent_joint[b].parent.body
         self.chain = [j for j in order if j.name in needed]
-        # per coordinate, the chain joints from its own on whose poses it changes
+        self.solved = tuple(c for j in self.chain for c in j.coordinates
+                            if not model.coordinates[c].locked)
+        # per coordinate, its joint and the chain joints below it (what it moves)
         below: dict[str, list[OsimJoint]] = {}
         for k, j in enumerate(self.chain):
             moved = {j.child.body}
@@ -129,7 +130,12 @@ class _Problem:
                     sub.append(later)
             for c in j.coordinates:
                 below[c] = sub
-        self.below = below
+        # per solved coordinate: its joint, and the markers its joint carries
+        self.joint_of = {c: j.name for j in self.chain for c in j.coordinates}
+        self.moved_markers = {
+            c: np.array([i for b, slots in self.slots.items() for i in slots
+                         if b in {sj.child.body for sj in below[c]}], dtype=np.int64)
+            for c in self.solved}
 
     def bodies(self, rot: np.ndarray, origin: np.ndarray, q: Mapping[str, np.ndarray],
                every: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -159,28 +165,38 @@ class _Problem:
             q2[c] = q[c] + x[:, 6 + k]
         return rot @ turn, origin + x[:, 3:6], q2
 
-    def jacobian(self, rot, origin, q, r0: np.ndarray) -> np.ndarray:
-        """``d residual / d parameters`` ``(n, 3 m, 6 + k)`` by forward differences."""
-        n = rot.shape[0]
-        cols = []
-        for k in range(3):  # small turns of the root about its own axes
-            e = np.zeros(3)
-            e[k] = 1.0
-            turn = axis_rotations(e, np.full(n, _STEP))
-            cols.append(self.residual(rot @ turn, origin, q))
+    def jacobian(self, rot, origin, q) -> np.ndarray:
+        """``d residual / d parameters`` ``(n, 3 m, 6 + k)``, analytic: a marker ``x``
+        moves by ``(R e_k) x (x - o)`` for a small turn of the root about its own axis
+        ``k`` (``R``, ``o`` its pose), by ``e_k`` for a shift, and for a coordinate of a
+        joint above its body by the joint's columns,
+        ``w_q x (x - p) + v_q`` (:func:`~gaitlab.model.opensim_joints.locate_joint`)."""
+        placed = {self.root: (rot, origin)}
+        located = {}
+        for j in self.chain:
+            parent = BodyPose(j.parent.body, *placed[j.parent.body], (), np.empty(0))
+            geo = locate_joint(j, parent, q)
+            placed[j.child.body] = (geo.child.rotation, geo.child.origin)
+            located[j.name] = geo
+        x = np.empty_like(self.measured)
+        for b, loc in self.local.items():
+            r, t = placed[b]
+            x[:, self.slots[b], :] = (r @ loc.T).transpose(0, 2, 1) + t[:, None, :]
+        n, m = x.shape[:2]
+        jac = np.zeros((n, m, 3, 6 + len(self.solved)))
+        arm = x - origin[:, None, :]
         for k in range(3):
-            d = np.zeros(3)
-            d[k] = _STEP
-            cols.append(self.residual(rot, origin + d, q))
-        base = self.bodies(rot, origin, q)
-        for c in self.solved:
-            q2 = dict(q)
-            q2[c] = q[c] + _STEP
-            placed = dict(base)
-            for j in self.below[c]:  # only the bodies below the coordinate's joint move
-                placed[j.child.body] = child_pose(j, *placed[j.parent.body], q2)
-            cols.append(self.residual(rot, origin, q2, placed))
-        return (np.stack(cols, axis=2) - r0[:, :, None]) / _STEP
+            jac[:, :, :, k] = np.cross(rot[:, None, :, k], arm)
+            jac[:, :, k, 3 + k] = 1.0
+        for i, c in enumerate(self.solved):
+            geo = located[self.joint_of[c]]
+            idx = self.moved_markers[c]
+            column = jac[:, :, :, 6 + i]  # (a view: the assignment below fills jac)
+            column[:, idx] = (np.cross(geo.angular[c][:, None, :],
+                                       x[:, idx] - geo.point[:, None, :])
+                              + geo.linear[c][:, None, :])
+        jac = np.where(self.seen[:, :, None, None], jac, 0.0)
+        return jac.reshape(n, 3 * m, -1)
 
 
 def pose_model(model: OsimModel, markers: Markers,
@@ -230,10 +246,8 @@ def _pose_block(model: OsimModel, markers: Markers,
             q[c] = (np.array(v, dtype=float) if v is not None
                     else np.full(n, model.coordinates[c].default))
             q[c] = np.where(np.isfinite(q[c]), q[c], model.coordinates[c].default)
-    problem = _Problem(model, order, root, names, measured, ())
-    solved = tuple(c for j in problem.chain for c in j.coordinates
-                   if not model.coordinates[c].locked)
-    problem.solved = solved
+    problem = _Problem(model, order, root, names, measured)
+    solved = problem.solved
     good = np.isfinite(start.rotation).all(axis=(1, 2))
     rot = np.where(good[:, None, None], start.rotation, np.eye(3))
     origin = np.where(good[:, None], start.origin, 0.0)
@@ -242,7 +256,7 @@ def _pose_block(model: OsimModel, markers: Markers,
     damping = np.full(n, 1e-3)
     p = 6 + len(solved)
     for _ in range(iterations):
-        jac = problem.jacobian(rot, origin, q, r0)
+        jac = problem.jacobian(rot, origin, q)
         jtj = np.einsum("nri,nrj->nij", jac, jac)
         grad = np.einsum("nri,nr->ni", jac, r0)
         diag = np.einsum("nii->ni", jtj)
@@ -252,15 +266,17 @@ def _pose_block(model: OsimModel, markers: Markers,
         r2 = problem.residual(rot2, origin2, q2)
         cost2 = np.sum(r2**2, axis=1)
         better = cost2 < cost
-        gain = np.where(better, cost - cost2, 0.0)
         rot = np.where(better[:, None, None], rot2, rot)
         origin = np.where(better[:, None], origin2, origin)
         for c in solved:
             q[c] = np.where(better, q2[c], q[c])
         r0 = np.where(better[:, None], r2, r0)
         cost = np.where(better, cost2, cost)
-        damping = np.where(better, damping / 3.0, damping * 4.0)
-        if np.all(gain <= 1e-12 * (cost + 1e-12)):
+        # (floored: a coordinate no seen marker depends on keeps a solvable system)
+        damping = np.where(better, np.maximum(damping / 3.0, 1e-9), damping * 4.0)
+        # done when every frame's step is below 0.1 um and 1e-7 rad (accepted or not:
+        # a refused large step is retried, more damped)
+        if np.all(np.abs(x).max(axis=1) < _TOLERANCE):
             break
     placed = problem.bodies(rot, origin, q, every=True)
     dist = np.linalg.norm(r0.reshape(n, -1, 3), axis=2)

@@ -88,7 +88,11 @@ def fit_bodies(model: OsimModel, markers: Markers, bodies: tuple[str, ...] | lis
     out: dict[str, BodyPose] = {}
     for (body, names, loc, obs), (r, t) in zip(jobs, fits, strict=True):
         fitted = np.einsum("nij,mj->nmi", r, loc) + t[:, None, :]
-        rms = np.sqrt(np.nanmean(np.sum((fitted - obs) ** 2, axis=2), axis=1))
+        d2 = np.sum((fitted - obs) ** 2, axis=2)
+        seen = np.isfinite(d2)
+        count = seen.sum(axis=1)
+        rms = np.sqrt(np.where(seen, d2, 0.0).sum(axis=1) / np.maximum(count, 1))
+        rms[count == 0] = np.nan  # (unfitted frames)
         out[body] = BodyPose(body, r, t, names, rms)
     return out
 
