@@ -8,6 +8,7 @@ import pytest
 
 from gaitlab.analysis.analyze import canonical_markers, prepare_markers
 from gaitlab.capture.model import Markers
+from gaitlab.errors import ParameterError
 from gaitlab.io import read_capture
 from gaitlab.io.mot_reader import read_opensim_motion
 from gaitlab.model.opensim_ik import pose_model
@@ -98,6 +99,27 @@ def test_against_opensim_inverse_kinematics(data, pose):
         opensim_ik.BLOCK = block
     np.testing.assert_allclose(blocks.coordinates["knee_angle_l"],
                                pose.coordinates["knee_angle_l"], atol=1e-7)
+
+
+def test_marker_weights(data):
+    """OpenSim's IK weighs its markers by a setup file the model does not hold.  With the
+    pelvis markers ten times as heavy as the others (OpenSim's usual gait setup), the
+    hips and the trunk come within a degree of the shipped IK solution (equal weights:
+    ~9 degrees of hip flexion and lumbar extension, the pelvis tilted by the legs)."""
+    model, markers, ik = data
+    heavy = pose_model(model, markers, weights={k: 10.0 for k in ("R.ASIS", "L.ASIS",
+                                                                  "V.Sacral")})
+    t = markers.time
+    window = (t >= 0.4) & (t <= 1.6)
+    for c, limit in (("hip_flexion_r", 1.2), ("hip_flexion_l", 1.0),
+                     ("lumbar_extension", 1.2), ("knee_angle_r", 1.6)):
+        diff = np.degrees(heavy.coordinates[c]) - np.interp(t, ik.time, ik[c])
+        assert np.sqrt(np.mean(diff[window] ** 2)) < limit, c
+    # a marker weighing nothing is left out
+    light = pose_model(model, markers, weights={"Top.Head": 0.0}, iterations=2)
+    assert "Top.Head" not in light.markers and len(light.markers) == 30
+    with pytest.raises(ParameterError, match="weight of marker Sternum"):
+        pose_model(model, markers, weights={"Sternum": -1.0})
 
 
 def test_unseen_markers(data, pose):

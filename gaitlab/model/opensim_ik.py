@@ -14,8 +14,10 @@ chain's analytic Jacobian, all frames of a block at once:
 * the coordinates solved are those of the joints on the way from the root to a body
   that carries a measured marker, unless the model locks them; the others stay at their
   default values (the gait2354 toes, which carry no marker);
-* every marker weighs the same (OpenSim's IK task weights are a setup file's, not the
-  model's); a marker unseen in a frame weighs nothing there;
+* every marker weighs the same unless ``weights`` says otherwise (OpenSim's IK task
+  weights are a setup file's, not the model's: subject01's, judging from its IK
+  solution, held the pelvis markers ten times as tight, see tests/test_opensim_ik.py);
+  a marker unseen in a frame weighs nothing there;
 * the coordinates start from ``initial`` when given (e.g. gaitlab's own joint angles in
   OpenSim's names), else from their defaults.
 
@@ -30,7 +32,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gaitlab.capture.model import Markers
-from gaitlab.errors import ModelReadError
+from gaitlab.errors import ModelReadError, check_number
 from gaitlab.model.opensim_joints import BodyPose, child_pose, fit_bodies, locate_joint
 from gaitlab.model.opensim_model import GROUND, OsimJoint, OsimModel
 
@@ -95,7 +97,7 @@ class _Problem:
     solved coordinates]``, each a step from the current root pose and coordinates."""
 
     def __init__(self, model: OsimModel, order: list[OsimJoint], root: str,
-                 names: tuple[str, ...], measured: np.ndarray):
+                 names: tuple[str, ...], measured: np.ndarray, weight: np.ndarray):
         self.model = model
         self.order = order
         self.root = root
@@ -109,6 +111,7 @@ class _Problem:
         self.local = {b: np.stack(v) for b, v in self.local.items()}
         self.seen = np.isfinite(measured).all(axis=2)
         self.measured = np.where(self.seen[:, :, None], measured, 0.0)
+        self.scale = np.sqrt(weight)[None, :, None]  # residuals times sqrt(weight)
         # only the joints on the way to a marked body move a marker
         needed: set[str] = set()
         parent_joint = {j.child.body: j for j in order}
@@ -154,7 +157,7 @@ class _Problem:
         for b, loc in self.local.items():
             r, t = placed[b]
             out[:, self.slots[b], :] = (r @ loc.T).transpose(0, 2, 1) + t[:, None, :]
-        out = np.where(self.seen[:, :, None], out - self.measured, 0.0)
+        out = np.where(self.seen[:, :, None], (out - self.measured) * self.scale, 0.0)
         return out.reshape(out.shape[0], -1)
 
     def stepped(self, rot, origin, q, x: np.ndarray):
@@ -195,19 +198,25 @@ class _Problem:
             column[:, idx] = (np.cross(geo.angular[c][:, None, :],
                                        x[:, idx] - geo.point[:, None, :])
                               + geo.linear[c][:, None, :])
-        jac = np.where(self.seen[:, :, None, None], jac, 0.0)
+        jac = np.where(self.seen[:, :, None, None], jac * self.scale[..., None], 0.0)
         return jac.reshape(n, 3 * m, -1)
 
 
 def pose_model(model: OsimModel, markers: Markers,
                initial: Mapping[str, np.ndarray] | None = None, *,
+               weights: Mapping[str, float] | None = None,
                iterations: int = 40) -> ModelPose:
     """Fit ``model`` to ``markers`` (positions m, any lab axes) frame by frame (see the
-    module); ``initial``: coordinate -> ``(n,)`` start values (rad, m).  Long captures
-    are solved in blocks of :data:`BLOCK` frames (the Jacobians of a block in memory)."""
+    module); ``initial``: coordinate -> ``(n,)`` start values (rad, m); ``weights``:
+    marker -> weight of its squared distance (1 for those not named; 0 leaves a marker
+    out).  Long captures are solved in blocks of :data:`BLOCK` frames (the Jacobians of
+    a block in memory)."""
     n = markers.n_frames
+    if weights is not None:
+        for k, w in weights.items():
+            check_number(f"weight of marker {k}", w, "a weight >= 0", low=0.0)
     if n <= BLOCK:
-        return _pose_block(model, markers, initial, iterations)
+        return _pose_block(model, markers, initial, weights, iterations)
     parts = []
     for a in range(0, n, BLOCK):
         b = min(a + BLOCK, n)
@@ -215,7 +224,7 @@ def pose_model(model: OsimModel, markers: Markers,
                       start_time_s=markers.start_time_s + a / markers.rate_hz)
         init = None if initial is None else {k: np.asarray(v)[a:b]
                                              for k, v in initial.items()}
-        parts.append(_pose_block(model, sub, init, iterations))
+        parts.append(_pose_block(model, sub, init, weights, iterations))
     first = parts[0]
     cat = np.concatenate
     bodies = {b: BodyPose(b, cat([p.bodies[b].rotation for p in parts]),
@@ -228,11 +237,14 @@ def pose_model(model: OsimModel, markers: Markers,
 
 
 def _pose_block(model: OsimModel, markers: Markers,
-                initial: Mapping[str, np.ndarray] | None, iterations: int) -> ModelPose:
+                initial: Mapping[str, np.ndarray] | None,
+                weights: Mapping[str, float] | None, iterations: int) -> ModelPose:
     root_joint, order = _tree(model)
     root = root_joint.child.body
     n = markers.n_frames
+    weights = weights or {}
     names = tuple(k for k, m in model.markers.items() if k in markers.labels
+                  and weights.get(k, 1.0) > 0
                   and (m.body == root or any(j.child.body == m.body for j in order)))
     start = fit_bodies(model, markers, [root]).get(root)
     if start is None:
@@ -246,7 +258,8 @@ def _pose_block(model: OsimModel, markers: Markers,
             q[c] = (np.array(v, dtype=float) if v is not None
                     else np.full(n, model.coordinates[c].default))
             q[c] = np.where(np.isfinite(q[c]), q[c], model.coordinates[c].default)
-    problem = _Problem(model, order, root, names, measured)
+    problem = _Problem(model, order, root, names, measured,
+                       np.array([float(weights.get(k, 1.0)) for k in names]))
     solved = problem.solved
     good = np.isfinite(start.rotation).all(axis=(1, 2))
     rot = np.where(good[:, None, None], start.rotation, np.eye(3))
@@ -279,7 +292,7 @@ def _pose_block(model: OsimModel, markers: Markers,
         if np.all(np.abs(x).max(axis=1) < _TOLERANCE):
             break
     placed = problem.bodies(rot, origin, q, every=True)
-    dist = np.linalg.norm(r0.reshape(n, -1, 3), axis=2)
+    dist = np.linalg.norm(r0.reshape(n, -1, 3) / problem.scale, axis=2)
     seen = problem.seen
     count = seen.sum(axis=1)
     rms = np.sqrt(np.sum(dist**2, axis=1) / np.maximum(count, 1))
