@@ -3,11 +3,13 @@
 A scaled OpenSim model (:mod:`gaitlab.model.opensim_model`) says where each joint sits
 on its parent body and how the child moves about it: its CustomJoint's rotation axes
 and the translations its coordinates drive (the gait2354 knee's tibia slides 1.3 cm
-per radian of flexion).  To take those joint definitions for measured motion, each
-parent body is placed in the lab by the least-squares rigid fit of the model's markers
-on it to the same-named measured markers (Horn's fit of
-:func:`gaitlab.model.joint_centres.rigid_fit_many`; three markers seen at least), and
-the joint's spatial transform is evaluated there at the coordinates' values.
+per radian of flexion).  To take those joint definitions for measured motion, the
+joint's parent body is placed in the lab -- by the model's inverse kinematics
+(:func:`gaitlab.model.opensim_ik.pose_model`, the bodies held together by the joints),
+or alone by the least-squares rigid fit of its own markers to the same-named measured
+ones (:func:`fit_bodies`, Horn's fit of
+:func:`gaitlab.model.joint_centres.rigid_fit_many`; three markers seen at least) --
+and the joint's spatial transform is evaluated there at the coordinates' values.
 
 For every coordinate ``q`` of a joint this gives, per frame and in lab axes, the
 angular velocity of the child relative to the parent per unit ``dq/dt`` (the rotation
