@@ -8,7 +8,7 @@ import pytest
 
 from gaitlab.analysis.analyze import canonical_markers, prepare_markers
 from gaitlab.capture.model import Markers
-from gaitlab.errors import ParameterError
+from gaitlab.errors import ModelReadError, ParameterError
 from gaitlab.io import read_capture
 from gaitlab.io.mot_reader import read_opensim_motion
 from gaitlab.model.opensim_ik import pose_model
@@ -189,7 +189,14 @@ def test_knee_generalized_force_is_the_virtual_work(data, pose):
 
 
 def test_joint_on_an_unplaced_parent_is_refused(data):
-    model, _, _ = data
+    model, markers, _ = data
+    # a capture whose labels are not the model's: said, with the model file
+    other = Markers(markers.positions, tuple(f"X{k}" for k in markers.labels),
+                    markers.raw_labels, markers.rate_hz)
+    with pytest.raises(ModelReadError, match="fewer than three of the root body pelvis's "
+                       "markers are in the capture") as info:
+        pose_model(model, other)
+    assert str(info.value).startswith(model.path)
     pelvis = BodyPose("pelvis", np.eye(3)[None], np.zeros((1, 3)), (), np.zeros(1))
     with pytest.raises(ValueError, match="parent pose of pelvis, expected femur_r"):
         locate_joint(model.joint("knee_r"), pelvis, {"knee_angle_r": np.zeros(1)})
