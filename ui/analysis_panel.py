@@ -2,8 +2,9 @@
 with progress and cancel, and the analysis' statistics in tables.
 
 The settings are those of :class:`gaitlab.analysis.analyze.AnalysisSettings` (mass,
-height, gender, marker set, static trial, dof structure, cutoff, and the double-support
-split of the GRF).  Each trial keeps its own: the settings of its latest stored analysis
+height, gender, marker set, static trial, dof structure, cutoff, the double-support
+split of the GRF, and a scaled OpenSim model whose joint definitions the hip, knee and
+ankle moments are taken in).  Each trial keeps its own: the settings of its latest stored analysis
 when it has one, the user's edits for the rest of the session.  "Analyse" runs the
 core's :func:`~gaitlab_ui.analysis_runner.analysis_job` (the analysis, stored in the
 project with :meth:`~gaitlab.database.project.Project.store_analysis`) in a
@@ -26,6 +27,7 @@ from PySide6.QtWidgets import (
     QAbstractItemView,
     QComboBox,
     QDoubleSpinBox,
+    QFileDialog,
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
@@ -42,7 +44,7 @@ from PySide6.QtWidgets import (
 
 from gaitlab.database.project import Project, TrialRecord
 
-from .analysis_runner import STATIC_PREFIX, static_trial_id
+from .analysis_runner import STATIC_PREFIX, static_trial_id, stored_model_path
 from .analysis_tables import STAT_COLUMNS, AnalysisTables, CheckRow, fmt
 from .job_controls import JobControls, ShowsJob
 from .workers import JobWorker
@@ -55,6 +57,7 @@ log = logging.getLogger(__name__)
 DEFAULT_SETTINGS: dict[str, Any] = {
     "mass_kg": None, "height_m": None, "gender": None, "markerset": None,
     "static": None, "dof": 38, "cutoff_hz": 6.0, "distribution": None,
+    "osim_model": None,
 }
 VERDICT_COLOURS = {"pass": "#1e8449", "ok": "#1e8449", "good": "#1e8449",
                    "okay": "#b9770e", "warn": "#b9770e", "warning": "#b9770e",
@@ -179,6 +182,16 @@ class AnalysisPanel(QWidget, ShowsJob):
         self.distribution.addItem("default", None)
         for name in _strategies():
             self.distribution.addItem(name.replace("_", " "), name)
+        self.osim_model = QComboBox(self)
+        self.osim_model.addItem("none (gaitlab's joints)", None)
+        self.osim_model.setToolTip("A scaled OpenSim model (.osim) of the subject: the hip, "
+                                   "knee and ankle moments in its joint definitions")
+        self.osim_browse = QPushButton("Choose…", self)
+        self.osim_browse.setToolTip("Choose an OpenSim model file (.osim)")
+        self.osim_browse.clicked.connect(self._choose_osim_model)
+        osim_row = QHBoxLayout()
+        osim_row.addWidget(self.osim_model, 1)
+        osim_row.addWidget(self.osim_browse)
         form.addRow("Mass", self.mass)
         form.addRow("Height", self.height)
         form.addRow("Gender", self.gender)
@@ -187,8 +200,9 @@ class AnalysisPanel(QWidget, ShowsJob):
         form.addRow("Structure", self.dof)
         form.addRow("Marker cutoff", self.cutoff)
         form.addRow("GRF split", self.distribution)
+        form.addRow("OpenSim model", osim_row)
         self._fields = (self.mass, self.height, self.gender, self.markerset, self.static,
-                        self.dof, self.cutoff, self.distribution)
+                        self.dof, self.cutoff, self.distribution, self.osim_model)
         for w in self._fields:
             sig = w.valueChanged if isinstance(w, QDoubleSpinBox) else w.currentIndexChanged
             sig.connect(self._remember)
@@ -261,7 +275,7 @@ class AnalysisPanel(QWidget, ShowsJob):
         self.trial = trial
         self._fill_static_choices()
         on = trial is not None
-        for w in self._fields:
+        for w in (*self._fields, self.osim_browse):
             w.setEnabled(on)
         self.run_button.setEnabled(on and not self.is_running)
         if trial is None:
@@ -279,6 +293,7 @@ class AnalysisPanel(QWidget, ShowsJob):
                 base["static"] = f"{STATIC_PREFIX}{sid}"
             elif isinstance(base.get("static"), dict):
                 base["static"] = None
+            base["osim_model"] = stored_model_path(base.get("osim_model"))
             self._settings[trial.id] = base
         self._show_settings(self._settings[trial.id])
 
@@ -304,6 +319,7 @@ class AnalysisPanel(QWidget, ShowsJob):
             self._select(self.dof, int(s.get("dof") or 38))
             self.cutoff.setValue(float(s.get("cutoff_hz") or 0.0))
             self._select(self.distribution, s.get("distribution"))
+            self._select(self.osim_model, s.get("osim_model"), add=True)
         finally:
             for w in self._fields:
                 w.blockSignals(False)
@@ -331,6 +347,7 @@ class AnalysisPanel(QWidget, ShowsJob):
             "dof": int(self.dof.currentData()),
             "cutoff_hz": self.cutoff.value() or None,
             "distribution": self.distribution.currentData(),
+            "osim_model": self.osim_model.currentData(),
         }
 
     def set_settings(self, **values: Any) -> None:
@@ -344,6 +361,12 @@ class AnalysisPanel(QWidget, ShowsJob):
         s.update(values)
         self._settings[self.trial.id] = s
         self._show_settings(s)
+
+    def _choose_osim_model(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "OpenSim model of the subject", "",
+                                              "OpenSim models (*.osim);;All files (*)")
+        if path:
+            self.set_settings(osim_model=path)
 
     # ------------------------------------------------------------------ running
 

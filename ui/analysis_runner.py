@@ -12,12 +12,13 @@ then the folder and the analysis' summary are stored; a cancelled job stores not
 from __future__ import annotations
 
 from dataclasses import fields
+from pathlib import Path
 from typing import Any
 
 from gaitlab.database.project import Project
 from gaitlab.jobs import Job
 
-__all__ = ["analysis_job", "settings_for_core", "static_trial_id",
+__all__ = ["analysis_job", "settings_for_core", "static_trial_id", "stored_model_path",
            "STATIC_PREFIX"]
 
 #: How the panel names a static trial of the project: ``trial:<id>``.
@@ -36,6 +37,17 @@ def static_trial_id(value: Any, project: Project | None = None) -> int | None:
         for t in project.trials():
             if t.source_sha256 == value["sha256"]:
                 return t.id
+    return None
+
+
+def stored_model_path(value: Any) -> str | None:
+    """The OpenSim model file an ``osim_model`` setting names: a path (the panel's), or
+    a stored analysis' ``{"path": ..., "sha256": ...}`` (the core's key) -- None when
+    that file is no longer there (the moment columns are then gaitlab's own)."""
+    if isinstance(value, dict):
+        value = value.get("path")
+    if isinstance(value, str | Path) and Path(value).is_file():
+        return str(value)
     return None
 
 

@@ -208,7 +208,7 @@ def kinematics_settings(rec: AnalysisRecord, project=None):
     """
     from gaitlab.analysis.analyze import AnalysisSettings
 
-    from .analysis_runner import static_trial_id
+    from .analysis_runner import static_trial_id, stored_model_path
 
     names = {f.name for f in fields(AnalysisSettings)}
     kw = {k: v for k, v in rec.settings.items() if k in names}
@@ -219,10 +219,12 @@ def kinematics_settings(rec: AnalysisRecord, project=None):
     for k, v in (("dynamics", False), ("plots", False)):
         if k in names:
             kw[k] = v
-    for k in ("static", "grf", "external_loads", "osim_model"):
+    for k in ("static", "grf", "external_loads"):
         # a file that has moved since: the skeleton is rebuilt without it
         if isinstance(kw.get(k), str) and not Path(kw[k]).is_file():
             kw[k] = None
+    if "osim_model" in kw:  # stored by content ({"path", "sha256"}): its path, if still there
+        kw["osim_model"] = stored_model_path(kw["osim_model"])
     if kw.get("external_loads") and not kw.get("grf"):
         kw["external_loads"] = None
     return AnalysisSettings(**kw)
