@@ -42,99 +42,101 @@ def parse_decimal_table(body: str, n_cols: int, tabs: bool = False) -> np.ndarra
 
 @njit(cache=True)
 def _scan(raw, n_cols, tabs, pow10, out):  # pragma: no cover - compiled
-    """Fill ``out`` row by row; returns the rows filled, or -1 (not such a table)."""
+    """Fill ``out`` row by row; returns the rows filled, or -1 (not such a table).
+
+    One pass over the bytes (a newline ends a row wherever it comes); a cell's digits
+    accumulate in one loop per part, and more than 15 significant digits is its value
+    reaching 10**15 (its leading zeros add nothing to it).
+    """
     n = raw.size
-    limit = 2 ** 53
+    big = 10 ** 15  # 16 significant digits (and so anything from 2**53 on)
     row = 0
-    i = 0
-    while i < n or (i == n and n == 0):
-        # one line: [i, end)
-        end = i
-        while end < n and raw[end] != 10:
-            end += 1
-        col = 0
-        j = i
-        while True:
-            while j < end and (raw[j] == 32 or raw[j] == 13 or (not tabs and raw[j] == 9)):
-                j += 1
-            if j >= end:
+    col = 0
+    j = 0
+    while True:
+        while j < n and (raw[j] == 32 or raw[j] == 13 or (not tabs and raw[j] == 9)):
+            j += 1
+        if j >= n or raw[j] == 10:  # the row's end
+            if col != 0:
+                if col != n_cols:
+                    return -1
+                row += 1
+                col = 0
+            if j >= n:
                 break
-            if col >= n_cols:
+            j += 1
+            continue
+        if col >= n_cols:
+            return -1
+        c = raw[j]
+        if c == 110 or c == 78:  # nan
+            if j + 3 > n or (raw[j + 1] != 97 and raw[j + 1] != 65) or (
+                    raw[j + 2] != 110 and raw[j + 2] != 78):
                 return -1
-            c = raw[j]
-            if c == 110 or c == 78:  # nan
-                if j + 3 > end or (raw[j + 1] != 97 and raw[j + 1] != 65) or (
-                        raw[j + 2] != 110 and raw[j + 2] != 78):
-                    return -1
-                j += 3
-                v = np.nan
-            else:
-                negative = False
-                if c == 45 or c == 43:
-                    negative = c == 45
-                    j += 1
-                m = 0
-                digits = 0
-                significant = 0
-                decimals = 0
-                dot = False
-                while j < end:
-                    c = raw[j]
-                    if 48 <= c <= 57:
-                        d = np.int64(c) - 48  # not uint8 arithmetic uncompiled
-                        if significant > 0 or d != 0:
-                            significant += 1
-                            if significant > 15:
-                                return -1
-                        m = m * 10 + d
-                        digits += 1
-                        if dot:
-                            decimals += 1
-                    elif c == 46 and not dot:
-                        dot = True
-                    else:
-                        break
-                    j += 1
-                if digits == 0 or decimals > 22 or m >= limit:
-                    return -1
-                v = m / pow10[decimals]
-                if negative:
-                    v = -v
-            # after a cell: a separator or the line's end, then (tabs) one tab before
-            # the next cell
-            if j < end and raw[j] != 32 and raw[j] != 13 and raw[j] != 9:
-                return -1
-            while j < end and (raw[j] == 32 or raw[j] == 13):
+            j += 3
+            v = np.nan
+        else:
+            negative = False
+            if c == 45 or c == 43:
+                negative = c == 45
                 j += 1
-            if j < end:
-                if raw[j] == 9:
+            m = 0
+            start = j
+            while j < n:
+                d = np.int64(raw[j]) - 48  # not uint8 arithmetic uncompiled
+                if d < 0 or d > 9:
+                    break
+                m = m * 10 + d
+                if m >= big:
+                    return -1
+                j += 1
+            digits = j - start
+            decimals = 0
+            if j < n and raw[j] == 46:
+                j += 1
+                start = j
+                while j < n:
+                    d = np.int64(raw[j]) - 48
+                    if d < 0 or d > 9:
+                        break
+                    m = m * 10 + d
+                    if m >= big:
+                        return -1
                     j += 1
-                    if tabs:
-                        k = j
-                        while k < end and (raw[k] == 32 or raw[k] == 13):
-                            k += 1
-                        if k >= end or raw[k] == 9:
-                            return -1  # an empty cell
-                elif tabs:
-                    return -1  # two numbers in one cell
-            out[row, col] = v
-            col += 1
-        if col != 0:
-            if col != n_cols:
+                decimals = j - start
+                digits += decimals
+            if digits == 0 or decimals > 22:
                 return -1
-            row += 1
-        i = end + 1
-        if n == 0:
-            break
+            v = m / pow10[decimals]
+            if negative:
+                v = -v
+        # after a cell: a separator or the row's end, then (tabs) one tab before the
+        # next cell
+        if j < n and raw[j] != 32 and raw[j] != 13 and raw[j] != 9 and raw[j] != 10:
+            return -1
+        while j < n and (raw[j] == 32 or raw[j] == 13):
+            j += 1
+        if j < n and raw[j] == 9:
+            j += 1
+            if tabs:
+                k = j
+                while k < n and (raw[k] == 32 or raw[k] == 13):
+                    k += 1
+                if k >= n or raw[k] == 10 or raw[k] == 9:
+                    return -1  # an empty cell
+        elif tabs and j < n and raw[j] != 10:
+            return -1  # two numbers in one cell
+        out[row, col] = v
+        col += 1
     return row
 
 
 @njit(cache=True, inline="always")
 def _decimal(raw, j, end, pow10):  # pragma: no cover - compiled
     """The number starting at ``raw[j]`` (a plain decimal or ``nan``, the cells
-    :func:`_scan` reads, by the same steps) and the index after it, or ``(nan, -1)``
-    when it is not one."""
-    limit = 2 ** 53
+    :func:`_scan` reads, by the same rules) and the index after it (its first byte that
+    is not part of it), or ``(nan, -1)`` when it is not one."""
+    big = 10 ** 15
     c = raw[j]
     if c == 110 or c == 78:  # nan
         if j + 3 > end or (raw[j + 1] != 97 and raw[j + 1] != 65) or (
@@ -146,28 +148,31 @@ def _decimal(raw, j, end, pow10):  # pragma: no cover - compiled
         negative = c == 45
         j += 1
     m = 0
-    digits = 0
-    significant = 0
-    decimals = 0
-    dot = False
+    start = j
     while j < end:
-        c = raw[j]
-        if 48 <= c <= 57:
-            d = np.int64(c) - 48  # not uint8 arithmetic when run uncompiled
-            if significant > 0 or d != 0:
-                significant += 1
-                if significant > 15:
-                    return np.nan, -1
-            m = m * 10 + d
-            digits += 1
-            if dot:
-                decimals += 1
-        elif c == 46 and not dot:
-            dot = True
-        else:
+        d = np.int64(raw[j]) - 48  # not uint8 arithmetic when run uncompiled
+        if d < 0 or d > 9:
             break
+        m = m * 10 + d
+        if m >= big:
+            return np.nan, -1
         j += 1
-    if digits == 0 or decimals > 22 or m >= limit:
+    digits = j - start
+    decimals = 0
+    if j < end and raw[j] == 46:
+        j += 1
+        start = j
+        while j < end:
+            d = np.int64(raw[j]) - 48
+            if d < 0 or d > 9:
+                break
+            m = m * 10 + d
+            if m >= big:
+                return np.nan, -1
+            j += 1
+        decimals = j - start
+        digits += decimals
+    if digits == 0 or decimals > 22:
         return np.nan, -1
     v = m / pow10[decimals]
     if negative:
@@ -199,7 +204,8 @@ def parse_tabbed_with_blanks(body: str, n_cols: int) -> np.ndarray | None:
 @njit(cache=True)
 def _scan_tabbed(raw, n_cols, pow10, out):  # pragma: no cover - compiled
     """Fill ``out`` row by row (see :func:`parse_tabbed_with_blanks`); returns the rows
-    filled, or -1."""
+    filled, or -1.  A cell's number is read where its spaces end, and only spaces may
+    follow it before the next tab or the line's end."""
     n = raw.size
     row = 0
     i = 0
@@ -219,29 +225,26 @@ def _scan_tabbed(raw, n_cols, pow10, out):  # pragma: no cover - compiled
             col = 0
             j = i
             while True:
-                cell_end = j
-                while cell_end < end and raw[cell_end] != 9:
-                    cell_end += 1
-                a = j
-                while a < cell_end and raw[a] == 32:
-                    a += 1
-                b = cell_end
-                while b > a and raw[b - 1] == 32:
-                    b -= 1
-                if a == b:
-                    v = np.nan
+                while j < end and raw[j] == 32:
+                    j += 1
+                if j >= end or raw[j] == 9:
+                    v = np.nan  # a blank cell
                 else:
                     if col >= n_cols:
                         return -1  # a filled cell beyond the row's columns
-                    v, k = _decimal(raw, a, b, pow10)
-                    if k != b:
+                    v, j = _decimal(raw, j, end, pow10)
+                    if j < 0:
+                        return -1
+                    while j < end and raw[j] == 32:
+                        j += 1
+                    if j < end and raw[j] != 9:
                         return -1
                 if col < n_cols:
                     out[row, col] = v
                 col += 1
-                if cell_end >= end:
+                if j >= end:
                     break
-                j = cell_end + 1
+                j += 1  # the tab
             if col < n_cols:
                 return -1
             row += 1

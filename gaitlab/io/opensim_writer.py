@@ -22,10 +22,10 @@ text) in one pass.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
-import tempfile
 import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -46,26 +46,57 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     ``fsync``-ed and renamed into place when the batch ends.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    data = text.encode("utf-8")
+    fd, tmp = _temporary(path)
     batch = getattr(_STATE, "batch", None)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
+        try:
+            _write_all(fd, data)
             if batch is None:
-                os.fsync(f.fileno())
+                os.fsync(fd)
+        except BaseException:
+            os.close(fd)
+            raise
         if batch is not None:
-            batch.append((tmp, path))
+            batch.append((fd, tmp, path))  # synced, closed and renamed by the batch
             return
+        os.close(fd)
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
-        except FileNotFoundError:
-            pass
         raise
     _fsync_dir(path.parent)
+
+
+_NAMES = itertools.count()
+_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) | getattr(
+    os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0)
+
+
+def _temporary(path: Path) -> tuple[int, str]:
+    """A new file beside ``path``, open for writing, and its name: hidden, unique (this
+    process' id and a counter; a name taken is skipped), mode 0600 as ``mkstemp``'s.  The
+    folder is made when it does not exist."""
+    folder = str(path.parent)
+    made = False
+    while True:
+        tmp = os.path.join(folder, f".{path.name}.{os.getpid()}.{next(_NAMES)}.tmp")
+        try:
+            return os.open(tmp, _FLAGS, 0o600), tmp
+        except FileExistsError:
+            continue
+        except FileNotFoundError:
+            if made:
+                raise
+            path.parent.mkdir(parents=True, exist_ok=True)
+            made = True
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -93,32 +124,31 @@ def atomic_batch():
     if getattr(_STATE, "batch", None) is not None:
         yield
         return
-    batch: list[tuple[str, Path]] = []
+    batch: list[tuple[int, str, Path]] = []
     _STATE.batch = batch
+    closed = 0
     try:
-        yield
-    except BaseException:
-        _STATE.batch = None
-        for tmp, _ in batch:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-        raise
-    _STATE.batch = None
-    try:
-        for tmp, _ in batch:
-            fd = os.open(tmp, os.O_RDONLY)
+        try:
+            yield
+        finally:
+            _STATE.batch = None
+        for fd, _, _ in batch:
             try:
                 os.fsync(fd)
             finally:
+                closed += 1
                 os.close(fd)
-        for tmp, path in batch:
+        for _, tmp, path in batch:
             os.replace(tmp, path)
     except BaseException:
-        for tmp, _ in batch:
+        for fd, _, _ in batch[closed:]:
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        for _, tmp, _ in batch:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
         raise
-    for folder in dict.fromkeys(path.parent for _, path in batch):
+    for folder in dict.fromkeys(path.parent for _, _, path in batch):
         _fsync_dir(folder)
 
 
@@ -136,19 +166,27 @@ def format_motion(
     names = list(columns)
     data = np.empty((n, len(names) + 1))
     data[:, 0] = t
-    for k, c in enumerate(names):
-        v = np.asarray(columns[c], dtype=float)
-        if v.shape != (n,):
-            raise ParameterError(f"column {c}", v.shape, f"{n} values, one per time")
-        data[:, k + 1] = v
+    try:  # the columns as one block (one conversion for all of them)
+        block = np.array(list(columns.values()), dtype=float) if names else None
+    except (ValueError, TypeError):
+        block = None
+    if block is not None and block.shape == (len(names), n):
+        data[:, 1:] = block.T
+    else:
+        for k, c in enumerate(names):
+            v = np.asarray(columns[c], dtype=float)
+            if v.shape != (n,):
+                raise ParameterError(f"column {c}", v.shape, f"{n} values, one per time")
+            data[:, k + 1] = v
     if not np.isfinite(data).all():
         bad = [c for k, c in enumerate(["time", *names]) if not np.isfinite(data[:, k]).all()]
         raise ParameterError("columns", bad, "finite values (NaN cannot be stored in a .mot)")
     if n > 1 and np.any(np.diff(t) <= 0):
         raise ParameterError("time", "not increasing", "strictly increasing times")
-    for c in names:
-        if not c or any(map(str.isspace, c)):
-            raise ParameterError("column name", c, "a name without spaces")
+    if " ".join(names).split() != names:  # (str.split splits where str.isspace is true)
+        for c in names:
+            if not c or any(map(str.isspace, c)):
+                raise ParameterError("column name", c, "a name without spaces")
     head = [name, "version=1", f"nRows={n}", f"nColumns={len(names) + 1}",
             f"inDegrees={'yes' if in_degrees else 'no'}"]
     head += [line for line in comments if line.strip() and "=" not in line.split()[0]]
@@ -182,7 +220,7 @@ def format_rows(data: np.ndarray) -> str:
     for k in np.flatnonzero(near):
         units[k] = int(f"{abs(x.flat[k]):.8f}".replace(".", ""))
     buf = np.empty(x.size * 21, dtype=np.uint8)  # sign, 10 digits, '.', 8, separator
-    used = _render_fixed8(x, units, buf)
+    used = _render_fixed8(x, units, buf, _PAIRS)
     return buf[:used].tobytes().decode("ascii")
 
 
@@ -200,38 +238,63 @@ def _in_units(flat, units, near):  # pragma: no cover - compiled
         near[i] = abs(fr - 0.5) <= scaled * 1e-15
 
 
+#: "00", "01", ... "99" as ASCII, one row per pair of digits (the kernel below writes
+#: the eight decimals two at a time).
+_PAIRS = np.frombuffer("".join(f"{k:02d}" for k in range(100)).encode("ascii"),
+                       dtype=np.uint8).reshape(100, 2).copy()
+
+
 @njit(cache=True)
-def _render_fixed8(x, units, buf):  # pragma: no cover - compiled
-    """The text of the rows into ``buf``; returns the number of bytes written."""
+def _render_fixed8(x, units, buf, pairs):  # pragma: no cover - compiled
+    """The text of the rows into ``buf``; returns the number of bytes written.
+
+    Unsigned arithmetic (``units`` are non-negative: numba's signed floor division is
+    several times slower) and the decimals as four pairs from ``pairs``.
+    """
     n, m = x.shape
     pos = 0
     digits = np.empty(20, dtype=np.uint8)
+    e8 = np.uint64(100000000)
+    e4 = np.uint64(10000)
+    e2 = np.uint64(100)
+    ten = np.uint64(10)
     for i in range(n):
         for j in range(m):
-            v = units[i * m + j]
-            whole = v // 100000000
-            frac = v - whole * 100000000
+            v = np.uint64(units[i * m + j])
+            whole = v // e8
+            frac = v - whole * e8
             if math.copysign(1.0, x[i, j]) < 0:  # '-' also for -0.0 and tiny negatives
                 buf[pos] = 45
                 pos += 1
-            nd = 0
-            while True:
-                q = whole // 10
-                digits[nd] = 48 + (whole - q * 10)
-                nd += 1
-                whole = q
-                if whole == 0:
-                    break
-            for t in range(nd - 1, -1, -1):
-                buf[pos] = digits[t]
+            if whole < ten:
+                buf[pos] = np.uint8(48 + whole)
                 pos += 1
+            else:
+                nd = 0
+                while whole != 0:
+                    q = whole // ten
+                    digits[nd] = np.uint8(48 + (whole - q * ten))
+                    nd += 1
+                    whole = q
+                for t in range(nd - 1, -1, -1):
+                    buf[pos] = digits[t]
+                    pos += 1
             buf[pos] = 46  # '.'
-            pos += 1
-            for t in range(7, -1, -1):
-                q = frac // 10
-                buf[pos + t] = 48 + (frac - q * 10)
-                frac = q
-            pos += 8
+            hi = frac // e4
+            lo = frac - hi * e4
+            a = hi // e2
+            b = hi - a * e2
+            c = lo // e2
+            d = lo - c * e2
+            buf[pos + 1] = pairs[a, 0]
+            buf[pos + 2] = pairs[a, 1]
+            buf[pos + 3] = pairs[b, 0]
+            buf[pos + 4] = pairs[b, 1]
+            buf[pos + 5] = pairs[c, 0]
+            buf[pos + 6] = pairs[c, 1]
+            buf[pos + 7] = pairs[d, 0]
+            buf[pos + 8] = pairs[d, 1]
+            pos += 9
             buf[pos] = 9 if j < m - 1 else 10  # tab, newline
             pos += 1
     return pos
