@@ -45,7 +45,7 @@ from gaitlab.kinematics.joint_angles import (
 )
 from gaitlab.kinematics.segment_derivatives import segment_derivatives
 from gaitlab.model import anthropometry as anth
-from gaitlab.model.body_model import BodyModel, build_body_model, resolve_subject
+from gaitlab.model.body_model import BodyModel, build_body_model, resolve_subject, segment_dicts
 from gaitlab.model.joint_centres import CentreSet, compute_centres
 from gaitlab.model.markersets import MarkerSet, choose_markerset, load_markerset
 from gaitlab.model.skeleton import OPENSIM_GROUND, TOPOLOGY
@@ -374,15 +374,21 @@ def _mot_table(result_coords: dict[str, np.ndarray], columns: list[str], n: int
     """Rows with the pelvis and both legs defined; other gaps interpolated (and said)."""
     notes: list[str] = []
     table = {c: np.asarray(result_coords.get(c, np.zeros(n)), float) for c in columns}
+    # the columns as the rows of one block: one finiteness test for all of them
+    block = np.array(list(table.values())).reshape(len(columns), n)
+    finite = np.isfinite(block)
+    row = {c: i for i, c in enumerate(columns)}
     keep = np.ones(n, bool)
     for c in _REQUIRED_COLUMNS:
-        keep &= np.isfinite(table[c])
+        keep &= finite[row[c]]
     if not keep.all():
         notes.append(f"joint_angles.mot: {int((~keep).sum())} of {n} frames left out "
                      "(pelvis or legs not reconstructed there)")
-    for c in columns:
+    out = dict(zip(columns, block[:, keep], strict=True))
+    for i in np.flatnonzero((keep & ~finite).any(axis=1)):
+        c = columns[i]
         v = table[c]
-        bad = keep & ~np.isfinite(v)
+        bad = keep & ~finite[i]
         if bad.any():
             ok = keep & np.isfinite(v)
             idx = np.arange(n)
@@ -394,8 +400,8 @@ def _mot_table(result_coords: dict[str, np.ndarray], columns: list[str], n: int
             else:
                 v = np.zeros(n)
                 notes.append(f"joint_angles.mot: {c} undefined throughout, written as 0")
-            table[c] = v
-    return keep, {c: table[c][keep] for c in columns}, notes
+            out[c] = v[keep]
+    return keep, out, notes
 
 
 def _coordinate_derivatives(coords: dict[str, np.ndarray], rate: float
@@ -642,7 +648,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         "calibrated_landmarks": dict(cs.calibrated),
         "subject": subject.to_dict(),
         "total_segment_mass_kg": round(body.total_segment_mass_kg, 4),
-        "segments": [s.to_dict() for s in body.segments],
+        "segments": segment_dicts(body.segments),
         "skeleton": ja.skeleton.to_dict(),
         "axial_rotation": {k: v for k, v in ja.frames.axial.items()},
         "reconstruction_error_cm": _round(err),

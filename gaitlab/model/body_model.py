@@ -24,6 +24,7 @@ origin (its proximal joint centre; the pelvis: midway between the ASIS).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,6 +39,7 @@ __all__ = [
     "Subject",
     "resolve_subject",
     "build_body_model",
+    "segment_dicts",
     "STATURE_SEGMENTS",
 ]
 
@@ -92,6 +94,22 @@ class SegmentModel:
         }
 
 
+def segment_dicts(segments: Sequence[SegmentModel]) -> list[dict[str, Any]]:
+    """``[s.to_dict() for s in segments]``, the same dicts, with the centres of mass and
+    the inertias rounded as one block each (numpy's rounding is elementwise)."""
+    try:
+        coms = np.round(np.stack([s.com_local for s in segments]), 6).tolist()
+        inertias = np.round(np.stack([s.inertia_local for s in segments]), 8).tolist()
+    except ValueError:  # none, or of unequal shapes
+        return [s.to_dict() for s in segments]
+    return [{"name": s.name, "parent": s.parent, "kind": s.kind,
+             "length_m": round(s.length_m, 6), "length_source": s.length_source,
+             "mass_kg": round(s.mass_kg, 6), "mass_fraction": round(s.mass_fraction, 6),
+             "com_m": com, "inertia_kg_m2": inertia, "riding": s.riding,
+             "source": s.source}
+            for s, com, inertia in zip(segments, coms, inertias, strict=True)]
+
+
 @dataclass(frozen=True)
 class Subject:
     """Stature, mass and gender and where each came from (``user``, ``file``, ``estimated``...)."""
@@ -136,7 +154,7 @@ class BodyModel:
         return {
             "subject": self.subject.to_dict(),
             "total_segment_mass_kg": round(self.total_segment_mass_kg, 6),
-            "segments": [s.to_dict() for s in self.segments],
+            "segments": segment_dicts(self.segments),
             "notes": list(self.notes),
         }
 
