@@ -500,10 +500,21 @@ class JointAngles:
     def _errors(self) -> tuple[list[str], np.ndarray]:
         # the limbs defined somewhere, stacked: each row reduced as its own array would
         # be (a mean or a maximum per limb, one call for all)
-        keys = [k for k, v in self.error_m.items() if np.isfinite(v).any()]
+        items = list(self.error_m.items())
+        try:
+            block = np.stack([v for _, v in items]) if items else None
+        except ValueError:  # of unequal lengths
+            block = None
+        if block is None or block.ndim != 2:
+            keys = [k for k, v in items if np.isfinite(v).any()]
+            if not keys:
+                return [], np.empty((0, 0))
+            return keys, np.stack([self.error_m[k] for k in keys])
+        seen = np.isfinite(block).any(axis=1)
+        keys = [k for (k, _), s in zip(items, seen, strict=True) if s]
         if not keys:
             return [], np.empty((0, 0))
-        return keys, np.stack([self.error_m[k] for k in keys])
+        return keys, block[seen]
 
 
 #: Segments whose geometry a static trial gives (the others keep the motion's).

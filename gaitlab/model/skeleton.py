@@ -487,6 +487,16 @@ class Skeleton:
         by :meth:`forward_kinematics`."""
         out: dict[str, np.ndarray] = {}
         for seg, pts in self.end_points.items():
+            if not pts:
+                continue
+            locs = list(pts.values())
+            if all(isinstance(v, np.ndarray) and v.shape == (3,) for v in locs):
+                # the segment's points in one product (each point's sums as its own
+                # einsum makes them: the same values), one contiguous (n, 3) row each
+                moved = origins[seg][None] + np.einsum("nij,kj->kni", rots[seg],
+                                                       np.array(locs, dtype=float))
+                out.update(zip(pts, moved, strict=True))
+                continue
             for name, loc in pts.items():
                 out[name] = origins[seg] + np.einsum("nij,j->ni", rots[seg], loc)
         return out
@@ -524,6 +534,13 @@ class Skeleton:
         }
 
 
+#: :func:`kk_from_rotation` of the constant steps of :func:`build_skeleton` (rotation
+#: and offset as rigid transforms without the 4 x 4): z onto x, x onto y, the root's
+#: last prismatic axis back to z, and OpenSim's ground.
+_CONSTANT_STEPS = tuple(kk_from_rotation(r, np.zeros(3)) for r in (
+    _P_X, _P_X.T @ _P_Y, _P_Y.T, OPENSIM_GROUND))
+
+
 def build_skeleton(
     structure: int,
     joints: list[SkeletonJoint],
@@ -543,10 +560,11 @@ def build_skeleton(
     coords: list[str] = []
     last: dict[str, tuple[int, np.ndarray]] = {}  # segment -> (frame index, offset C)
 
-    def add(ante: int, pre: tuple[np.ndarray, np.ndarray], sigma: int, joint: str,
-            coord: str | None, segment: str | None = None,
+    def add(ante: int, pre: tuple[np.ndarray, np.ndarray] | tuple[float, ...], sigma: int,
+            joint: str, coord: str | None, segment: str | None = None,
             seg_off: np.ndarray | None = None) -> int:
-        g, b, a, d, th, r = kk_from_rotation(*pre)
+        # pre: the step's (rotation, offset), or its parameters already (the constant steps)
+        g, b, a, d, th, r = pre if len(pre) == 6 else kk_from_rotation(*pre)
         ci = None
         if coord is not None:
             ci = len(coords)
@@ -556,16 +574,15 @@ def build_skeleton(
         return len(frames) - 1
 
     eye = np.eye(3)
-    zero = np.zeros(3)
-    # (rotation, offset) of each constant step: a rigid transform without the 4 x 4
-    z_to_x, x_to_y = (_P_X, zero), (_P_X.T @ _P_Y, zero)
+    # the parameters of the constant steps (z onto x, x onto y, ...), computed once
+    z_to_x, x_to_y, y_to_z, ground = _CONSTANT_STEPS
     for j in joints:
         if j.kind == "free":
             names = j.coordinates
             k = add(-1, z_to_x, 1, j.name, names[3])
             k = add(k, x_to_y, 1, j.name, names[4])
-            k = add(k, (_P_Y.T, zero), 1, j.name, names[5])
-            k = add(k, (OPENSIM_GROUND, zero), 0, j.name, names[0])
+            k = add(k, y_to_z, 1, j.name, names[5])
+            k = add(k, ground, 0, j.name, names[0])
             k = add(k, z_to_x, 0, j.name, names[1])
             k = add(k, x_to_y, 0, j.name, names[2], j.child, _P_Y.T)
             last[j.child] = (k, _P_Y.T)
