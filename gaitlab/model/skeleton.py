@@ -381,11 +381,16 @@ class Skeleton:
         each (``(frames, 3, 3)``, ``(frames, 3)``) of which these are the rows."""
         if not self.frames:
             return ()
+        rots, offs = self._constant_blocks
+        return tuple(zip(rots, offs, strict=True))
+
+    @functools.cached_property
+    def _constant_blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """:attr:`_constant_parts` as two blocks, ``(frames, 3, 3)`` and ``(frames, 3)``."""
         parts = [_kk_constant_floats(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)
                  for f in self.frames]
-        rots = np.array([r for r, _ in parts], dtype=float)
-        offs = np.array([p for _, p in parts], dtype=float)
-        return tuple((rots[i], offs[i]) for i in range(len(parts)))
+        return (np.array([r for r, _ in parts], dtype=float).reshape(-1, 3, 3),
+                np.array([p for _, p in parts], dtype=float).reshape(-1, 3))
 
     def forward_kinematics(self, q: np.ndarray) -> tuple[dict[str, np.ndarray],
                                                          dict[str, np.ndarray]]:
@@ -416,9 +421,7 @@ class Skeleton:
         sigma = np.array([f.sigma for f in self.frames], dtype=np.int64)
         coord = np.array([-1 if f.coordinate is None else f.coordinate for f in self.frames],
                          dtype=np.int64)
-        parts = self._constant_parts
-        r0 = np.array([r for r, _ in parts], dtype=float).reshape(-1, 3, 3)
-        p0 = np.array([p for _, p in parts], dtype=float).reshape(-1, 3)
+        r0, p0 = self._constant_blocks
         segs = [f for f in self.frames if f.segment is not None]
         seg_frame = np.array([f.index for f in segs], dtype=np.int64)
         seg_off = np.array([f.segment_offset for f in segs], dtype=float).reshape(-1, 3, 3)
