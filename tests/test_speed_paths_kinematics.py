@@ -190,20 +190,6 @@ def test_error_statistics_stacked_equal_per_limb(walk):
         assert ja.error_max_cm() == peak
 
 
-def test_points_of_pose_batched_equal_one_product_each(walk):
-    for ja in (walk.angles, walk.other_angles):
-        skel = ja.skeleton
-        rots, origins = skel.forward_kinematics(ja.q)
-        got = skel.points_of_pose(rots, origins)
-        want = {name: origins[seg] + np.einsum("nij,j->ni", rots[seg], loc)
-                for seg, pts in skel.end_points.items() for name, loc in pts.items()}
-        assert list(got) == list(want)
-        for name, v in want.items():
-            assert got[name].flags.c_contiguous
-            np.testing.assert_array_equal(got[name], v)
-            assert np.array_equal(np.signbit(got[name]), np.signbit(v), equal_nan=True)
-
-
 def test_constant_steps_equal_their_parameters():
     from gaitlab.model import skeleton as S
 

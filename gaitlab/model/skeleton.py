@@ -490,16 +490,6 @@ class Skeleton:
         by :meth:`forward_kinematics`."""
         out: dict[str, np.ndarray] = {}
         for seg, pts in self.end_points.items():
-            if not pts:
-                continue
-            locs = list(pts.values())
-            if all(isinstance(v, np.ndarray) and v.shape == (3,) for v in locs):
-                # the segment's points in one product (each point's sums as its own
-                # einsum makes them: the same values), one contiguous (n, 3) row each
-                moved = origins[seg][None] + np.einsum("nij,kj->kni", rots[seg],
-                                                       np.array(locs, dtype=float))
-                out.update(zip(pts, moved, strict=True))
-                continue
             for name, loc in pts.items():
                 out[name] = origins[seg] + np.einsum("nij,j->ni", rots[seg], loc)
         return out
