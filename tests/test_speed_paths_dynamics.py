@@ -257,3 +257,23 @@ def test_skeleton_dict_rounds_as_one_call_per_joint(shared_data):
     want = [(np.round(j.offset, 6).tolist(), np.round(j.rest, 6).tolist())
             for j in skel.joints]
     assert json.dumps([(g["offset_m"], g["rest_rotation"]) for g in got]) == json.dumps(want)
+
+
+def test_median_of_finite_and_finite_rows_equal_numpy():
+    rng = np.random.default_rng(11)
+    for t in range(3000):
+        n = int(rng.integers(1, 80))
+        a = rng.normal(size=n)
+        if t % 3 == 0:
+            a[rng.random(n) < 0.5] = 0.0
+        if t % 3 == 1:
+            a[rng.random(n) < 0.5] = -0.0
+        if t % 5 == 0:
+            a = np.round(a, 1)
+        want = float(np.median(a))
+        got = S.median_of_finite(a)
+        assert got == want and np.signbit(got) == np.signbit(want)
+        x = rng.normal(size=(n, 3))
+        x[rng.random((n, 3)) < 0.1] = np.nan
+        x[rng.random((n, 3)) < 0.05] = np.inf
+        np.testing.assert_array_equal(S.finite_rows(x), np.isfinite(x).all(axis=1))

@@ -44,7 +44,7 @@ from gaitlab.dynamics import (
     lab_inverse_dynamics,
     walking_speed,
 )
-from gaitlab.dynamics._signal import runs
+from gaitlab.dynamics._signal import finite_rows, median_of_finite, runs
 from gaitlab.dynamics.lab_inverse_dynamics import plate_contacts, residual_checks
 from gaitlab.dynamics.support import SIDES, contact_timing_error
 from gaitlab.dynamics.validity import ValidityCheck
@@ -206,14 +206,19 @@ def _plate_floor(plates: Sequence[ForcePlate]) -> float | None:
     zs = []
     for p in plates:
         cop = np.asarray(p.cop, float)
-        z = cop[np.isfinite(cop).all(axis=1), 2]
+        if cop.ndim == 2 and cop.shape[1] == 3:
+            z = cop[:, 2][finite_rows(cop)]
+        else:
+            z = cop[np.isfinite(cop).all(axis=1), 2]
         if z.size:
             zs.append(z)
         elif np.isfinite(np.asarray(p.corners, float)).all():
             zs.append(np.asarray(p.corners, float)[:, 2])
     if not zs:
         return None
-    return float(np.median(np.concatenate(zs)))
+    z = np.concatenate(zs)
+    # np.median's value (every z finite here), by its own steps without its NaN check
+    return median_of_finite(z) if z.ndim == 1 else float(np.median(z))
 
 
 def _estimate_checks(loads: JointLoads, estimate: GrfEstimate, body: BodyMotion) -> tuple:

@@ -30,6 +30,8 @@ __all__ = [
     "nanmedian_columns",
     "finite_percentile",
     "finite_median",
+    "median_of_finite",
+    "finite_rows",
 ]
 
 
@@ -485,3 +487,20 @@ def finite_median(v):  # pragma: no cover - compiled
     if n % 2 == 1:
         return w[k]
     return (w[k] + w[k + 1:].min()) / 2.0
+
+
+def median_of_finite(a: np.ndarray) -> float:
+    """``float(np.median(a))`` of a non-empty 1-D array of finite values, the same value by
+    numpy's own steps -- the partition at the middle, then ``mean`` of the middle one or
+    two (signs of zero included) -- without its NaN check and bookkeeping (~30 us)."""
+    k = a.shape[0]
+    h = k // 2
+    if k % 2:
+        return float(np.partition(a, h)[h:h + 1].mean())
+    return float(np.partition(a, (h - 1, h))[h - 1:h + 1].mean())
+
+
+def finite_rows(x: np.ndarray) -> np.ndarray:
+    """``np.isfinite(x).all(axis=1)`` of an ``(n, 3)`` array, the same mask, from its three
+    columns (numpy's reduction along a row of three is the slower way)."""
+    return np.isfinite(x[:, 0]) & np.isfinite(x[:, 1]) & np.isfinite(x[:, 2])

@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from gaitlab.capture.model import ForcePlate
-from gaitlab.dynamics._signal import resample, runs
+from gaitlab.dynamics._signal import median_of_finite, resample, runs
 from gaitlab.dynamics.body_motion import BodyMotion, cross, float_tuple, nan_to_num_scalar
 from gaitlab.dynamics.newton_euler import JointLoads, inverse_dynamics
 from gaitlab.dynamics.support import SIDES
@@ -168,7 +168,7 @@ def _surface_z(plate: ForcePlate) -> float:
         return float(c[:, 2].mean())
     z = np.asarray(plate.cop, float)[:, 2]
     z = z[np.isfinite(z)]
-    return float(np.median(z)) if z.size else 0.0
+    return median_of_finite(z) if z.size else 0.0
 
 
 def resample_plate(
