@@ -188,3 +188,12 @@ def test_error_statistics_stacked_equal_per_limb(walk):
                     if np.isfinite(v).any()}
         assert ja.error_cm() == mean and list(ja.error_cm()) == list(mean)
         assert ja.error_max_cm() == peak
+
+
+def test_constant_steps_equal_their_parameters():
+    from gaitlab.model import skeleton as S
+
+    zero = np.zeros(3)
+    steps = [(S._P_X, zero), (S._P_X.T @ S._P_Y, zero), (S._P_Y.T, zero),
+             (S.OPENSIM_GROUND, zero)]
+    assert S._CONSTANT_STEPS == tuple(kk_from_rotation(*s) for s in steps)

@@ -381,11 +381,16 @@ class Skeleton:
         each (``(frames, 3, 3)``, ``(frames, 3)``) of which these are the rows."""
         if not self.frames:
             return ()
+        rots, offs = self._constant_blocks
+        return tuple(zip(rots, offs, strict=True))
+
+    @functools.cached_property
+    def _constant_blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """:attr:`_constant_parts` as two blocks, ``(frames, 3, 3)`` and ``(frames, 3)``."""
         parts = [_kk_constant_floats(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)
                  for f in self.frames]
-        rots = np.array([r for r, _ in parts], dtype=float)
-        offs = np.array([p for _, p in parts], dtype=float)
-        return tuple((rots[i], offs[i]) for i in range(len(parts)))
+        return (np.array([r for r, _ in parts], dtype=float).reshape(-1, 3, 3),
+                np.array([p for _, p in parts], dtype=float).reshape(-1, 3))
 
     def forward_kinematics(self, q: np.ndarray) -> tuple[dict[str, np.ndarray],
                                                          dict[str, np.ndarray]]:
@@ -416,9 +421,7 @@ class Skeleton:
         sigma = np.array([f.sigma for f in self.frames], dtype=np.int64)
         coord = np.array([-1 if f.coordinate is None else f.coordinate for f in self.frames],
                          dtype=np.int64)
-        parts = self._constant_parts
-        r0 = np.array([r for r, _ in parts], dtype=float).reshape(-1, 3, 3)
-        p0 = np.array([p for _, p in parts], dtype=float).reshape(-1, 3)
+        r0, p0 = self._constant_blocks
         segs = [f for f in self.frames if f.segment is not None]
         seg_frame = np.array([f.index for f in segs], dtype=np.int64)
         seg_off = np.array([f.segment_offset for f in segs], dtype=float).reshape(-1, 3, 3)
@@ -524,6 +527,13 @@ class Skeleton:
         }
 
 
+#: :func:`kk_from_rotation` of the constant steps of :func:`build_skeleton` (rotation
+#: and offset as rigid transforms without the 4 x 4): z onto x, x onto y, the root's
+#: last prismatic axis back to z, and OpenSim's ground.
+_CONSTANT_STEPS = tuple(kk_from_rotation(r, np.zeros(3)) for r in (
+    _P_X, _P_X.T @ _P_Y, _P_Y.T, OPENSIM_GROUND))
+
+
 def build_skeleton(
     structure: int,
     joints: list[SkeletonJoint],
@@ -543,10 +553,11 @@ def build_skeleton(
     coords: list[str] = []
     last: dict[str, tuple[int, np.ndarray]] = {}  # segment -> (frame index, offset C)
 
-    def add(ante: int, pre: tuple[np.ndarray, np.ndarray], sigma: int, joint: str,
-            coord: str | None, segment: str | None = None,
+    def add(ante: int, pre: tuple[np.ndarray, np.ndarray] | tuple[float, ...], sigma: int,
+            joint: str, coord: str | None, segment: str | None = None,
             seg_off: np.ndarray | None = None) -> int:
-        g, b, a, d, th, r = kk_from_rotation(*pre)
+        # pre: the step's (rotation, offset), or its parameters already (the constant steps)
+        g, b, a, d, th, r = pre if len(pre) == 6 else kk_from_rotation(*pre)
         ci = None
         if coord is not None:
             ci = len(coords)
@@ -556,16 +567,15 @@ def build_skeleton(
         return len(frames) - 1
 
     eye = np.eye(3)
-    zero = np.zeros(3)
-    # (rotation, offset) of each constant step: a rigid transform without the 4 x 4
-    z_to_x, x_to_y = (_P_X, zero), (_P_X.T @ _P_Y, zero)
+    # the parameters of the constant steps (z onto x, x onto y, ...), computed once
+    z_to_x, x_to_y, y_to_z, ground = _CONSTANT_STEPS
     for j in joints:
         if j.kind == "free":
             names = j.coordinates
             k = add(-1, z_to_x, 1, j.name, names[3])
             k = add(k, x_to_y, 1, j.name, names[4])
-            k = add(k, (_P_Y.T, zero), 1, j.name, names[5])
-            k = add(k, (OPENSIM_GROUND, zero), 0, j.name, names[0])
+            k = add(k, y_to_z, 1, j.name, names[5])
+            k = add(k, ground, 0, j.name, names[0])
             k = add(k, z_to_x, 0, j.name, names[1])
             k = add(k, x_to_y, 0, j.name, names[2], j.child, _P_Y.T)
             last[j.child] = (k, _P_Y.T)
