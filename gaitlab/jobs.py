@@ -14,7 +14,7 @@ from typing import TypeVar
 
 from gaitlab.errors import JobCancelled
 
-__all__ = ["Progress", "Job", "run_job"]
+__all__ = ["Progress", "Job", "run_job", "forward"]
 
 T = TypeVar("T")
 
@@ -51,3 +51,15 @@ def run_job(
                 on_progress(step)
     except StopIteration as stop:
         return stop.value
+
+
+def forward(job: Job[T], lo: float, hi: float) -> Job[T]:
+    """Run ``job`` inside another one (``result = yield from forward(job, lo, hi)``):
+    its steps passed on with their fractions mapped onto ``[lo, hi]``; returns its
+    result."""
+    while True:
+        try:
+            step = next(job)
+        except StopIteration as stop:
+            return stop.value
+        yield Progress(lo + (hi - lo) * step.fraction, step.message)

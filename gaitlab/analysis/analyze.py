@@ -33,7 +33,7 @@ from gaitlab import __version__
 from gaitlab.capture.model import Capture, LabFrame, Markers
 from gaitlab.errors import CaptureReadError, GaitlabError, ParameterError
 from gaitlab.io.opensim_writer import atomic_batch, atomic_write_text, json_document, write_motion
-from gaitlab.jobs import Job, Progress
+from gaitlab.jobs import Job, Progress, forward
 from gaitlab.kinematics import derivatives
 from gaitlab.kinematics.filtering import DEFAULT_CUTOFF_HZ, FilterReport, lowpass
 from gaitlab.kinematics.gaps import DEFAULT_MAX_GAP_S, GapReport, fill_gaps
@@ -437,15 +437,16 @@ def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
 
 
 def _in_model_joints(model: OsimModel, settings: AnalysisSettings, raw: Markers,
-                     coords: dict[str, np.ndarray], dyn: DynamicsResult
-                     ) -> tuple[DynamicsResult, dict[str, Any], str]:
+                     coords: dict[str, np.ndarray], dyn: DynamicsResult, lo: float,
+                     hi: float) -> Job[tuple[DynamicsResult, dict[str, Any], str]]:
     """The dynamics with the generalized forces in the OpenSim ``model``'s joint
     definitions, the record of it (model.json, summary.json) and its assumption line.
-    The model's markers are prepared as the analysis' own (gaps, filter)."""
-    from gaitlab.analysis.model_joints import in_model_joints, model_joints
+    The model's markers are prepared as the analysis' own (gaps, filter).  A job: the
+    inverse kinematics' progress mapped onto ``[lo, hi]``."""
+    from gaitlab.analysis.model_joints import in_model_joints, model_joints_job
 
     prepared, _, _ = _prepare(raw, set(model.markers), settings)
-    mj = model_joints(model, prepared, coords)
+    mj = yield from forward(model_joints_job(model, prepared, coords), lo, hi)
     gen = in_model_joints(mj, dyn.loads, dyn.generalized)
     gen_m = (None if dyn.generalized_measured is None
              else in_model_joints(mj, dyn.lab.loads, dyn.generalized_measured))
@@ -660,7 +661,8 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
                                           else None), report=report)
         if osim is not None:
             yield Progress(0.8, "the OpenSim model's joints")
-            model_use = _in_model_joints(osim, settings, raw_markers, coords, dyn)
+            model_use = yield from _in_model_joints(osim, settings, raw_markers, coords,
+                                                    dyn, 0.8, 0.85)
             dyn = model_use[0]
             assumptions.append(model_use[2])
         t_dyn = time_module.perf_counter() - clock

@@ -40,12 +40,14 @@ import numpy as np
 from gaitlab.analysis.generalized_forces import column_name
 from gaitlab.capture.model import Markers
 from gaitlab.dynamics.newton_euler import JointLoads
-from gaitlab.model.opensim_ik import ModelPose, pose_model
+from gaitlab.jobs import Job, run_job
+from gaitlab.model.opensim_ik import ModelPose, pose_model_job
 from gaitlab.model.opensim_joints import JointGeometry, generalized_force, locate_joint
 from gaitlab.model.opensim_model import OsimModel
 from gaitlab.model.skeleton import TOPOLOGY
 
-__all__ = ["ModelJoints", "model_joints", "in_model_joints", "matching_joints",
+__all__ = ["ModelJoints", "model_joints", "model_joints_job", "in_model_joints",
+           "matching_joints",
            "LINEAR_COORDINATES", "SUPPORT_JOINTS"]
 
 #: gaitlab's coordinates in metres (the others are angles, degrees in its outputs).
@@ -125,11 +127,19 @@ def model_joints(model: OsimModel, markers: Markers,
                  coordinates_deg: Mapping[str, np.ndarray]) -> ModelJoints:
     """Place ``model`` on ``markers`` (canonical lab axes, m, gaps filled and filtered as
     the analysis' own) and locate its joints that match gaitlab's; ``coordinates_deg``:
-    gaitlab's joint angles in OpenSim's names (degrees), the inverse kinematics' start."""
+    gaitlab's joint angles in OpenSim's names (degrees), the inverse kinematics' start.
+    :func:`model_joints_job` is the same as a job."""
+    return run_job(model_joints_job(model, markers, coordinates_deg))
+
+
+def model_joints_job(model: OsimModel, markers: Markers,
+                     coordinates_deg: Mapping[str, np.ndarray]) -> Job[ModelJoints]:
+    """:func:`model_joints` as a job: the inverse kinematics' progress, block by block
+    (:func:`gaitlab.model.opensim_ik.pose_model_job`); returns the :class:`ModelJoints`."""
     start = {k: (np.asarray(v, float) if k in LINEAR_COORDINATES
                  else np.radians(np.asarray(v, float)))
              for k, v in coordinates_deg.items()}
-    pose = pose_model(model, markers, start)
+    pose = yield from pose_model_job(model, markers, start)
     joints = {}
     geometry = {}
     for ours, theirs in matching_joints(model).items():

@@ -33,14 +33,15 @@ import numpy as np
 
 from gaitlab.capture.model import Markers
 from gaitlab.errors import ModelReadError, check_number
+from gaitlab.jobs import Job, Progress, run_job
 from gaitlab.model.opensim_joints import BodyPose, child_pose, fit_bodies, locate_joint
 from gaitlab.model.opensim_model import GROUND, OsimJoint, OsimModel
 
-__all__ = ["ModelPose", "pose_model"]
+__all__ = ["ModelPose", "pose_model", "pose_model_job"]
 
 _TOLERANCE = 1e-7  # largest step of a converged frame (rad, m)
 #: Frames solved together (a block's Jacobians: ~16 kB a frame for gait2354).
-BLOCK = 2048
+BLOCK = 1024
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,9 +93,20 @@ def _tree(model: OsimModel) -> tuple[OsimJoint, list[OsimJoint]]:
     return roots[0], order
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (broadcast; ``np.cross``'s formula, without its
+    axis bookkeeping)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 class _Problem:
     """The least-squares problem: parameters per frame ``[rotation (3), translation (3),
-    solved coordinates]``, each a step from the current root pose and coordinates."""
+    solved coordinates]``, each a step from the current root pose and coordinates.
+
+    Every evaluation takes ``sel``, the frames (indices into the block) it is for: the
+    solver keeps iterating only the frames that have not converged."""
 
     def __init__(self, model: OsimModel, order: list[OsimJoint], root: str,
                  names: tuple[str, ...], measured: np.ndarray, weight: np.ndarray):
@@ -112,6 +124,8 @@ class _Problem:
         self.seen = np.isfinite(measured).all(axis=2)
         self.measured = np.where(self.seen[:, :, None], measured, 0.0)
         self.scale = np.sqrt(weight)[None, :, None]  # residuals times sqrt(weight)
+        # per frame and marker: sqrt(weight) where seen, 0 where not
+        self.factor = np.where(self.seen[:, :, None], self.scale, 0.0)
         # only the joints on the way to a marked body move a marker
         needed: set[str] = set()
         parent_joint = {j.child.body: j for j in order}
@@ -148,16 +162,20 @@ class _Problem:
             out[j.child.body] = child_pose(j, *out[j.parent.body], q)
         return out
 
-    def residual(self, rot, origin, q, placed=None) -> np.ndarray:
-        """Model minus measured marker positions ``(n, 3 m)``, zero where unseen
-        (``placed``: the bodies already placed at these values)."""
-        if placed is None:
-            placed = self.bodies(rot, origin, q)
-        out = np.zeros_like(self.measured)
+    def _positions(self, placed) -> np.ndarray:
+        """The model's markers ``(k, m, 3)`` on the placed bodies."""
+        rot = placed[self.root][0]
+        x = np.empty((rot.shape[0], len(self.names), 3))
         for b, loc in self.local.items():
             r, t = placed[b]
-            out[:, self.slots[b], :] = (r @ loc.T).transpose(0, 2, 1) + t[:, None, :]
-        out = np.where(self.seen[:, :, None], (out - self.measured) * self.scale, 0.0)
+            x[:, self.slots[b], :] = (r @ loc.T).transpose(0, 2, 1) + t[:, None, :]
+        return x
+
+    def residual(self, rot, origin, q, sel: np.ndarray) -> np.ndarray:
+        """Model minus measured marker positions ``(k, 3 m)`` of frames ``sel``, times
+        the square roots of the weights, zero where unseen."""
+        x = self._positions(self.bodies(rot, origin, q))
+        out = (x - self.measured[sel]) * self.factor[sel]
         return out.reshape(out.shape[0], -1)
 
     def stepped(self, rot, origin, q, x: np.ndarray):
@@ -168,11 +186,11 @@ class _Problem:
             q2[c] = q[c] + x[:, 6 + k]
         return rot @ turn, origin + x[:, 3:6], q2
 
-    def jacobian(self, rot, origin, q) -> np.ndarray:
-        """``d residual / d parameters`` ``(n, 3 m, 6 + k)``, analytic: a marker ``x``
-        moves by ``(R e_k) x (x - o)`` for a small turn of the root about its own axis
-        ``k`` (``R``, ``o`` its pose), by ``e_k`` for a shift, and for a coordinate of a
-        joint above its body by the joint's columns,
+    def jacobian(self, rot, origin, q, sel: np.ndarray) -> np.ndarray:
+        """``d residual / d parameters`` of frames ``sel``, transposed: ``(k, 6 + p,
+        3 m)``, analytic: a marker ``x`` moves by ``(R e_k) x (x - o)`` for a small turn
+        of the root about its own axis ``k`` (``R``, ``o`` its pose), by ``e_k`` for a
+        shift, and for a coordinate of a joint above its body by the joint's columns,
         ``w_q x (x - p) + v_q`` (:func:`~gaitlab.model.opensim_joints.locate_joint`)."""
         placed = {self.root: (rot, origin)}
         located = {}
@@ -181,25 +199,21 @@ class _Problem:
             geo = locate_joint(j, parent, q)
             placed[j.child.body] = (geo.child.rotation, geo.child.origin)
             located[j.name] = geo
-        x = np.empty_like(self.measured)
-        for b, loc in self.local.items():
-            r, t = placed[b]
-            x[:, self.slots[b], :] = (r @ loc.T).transpose(0, 2, 1) + t[:, None, :]
+        x = self._positions(placed)
         n, m = x.shape[:2]
-        jac = np.zeros((n, m, 3, 6 + len(self.solved)))
+        jac = np.zeros((n, 6 + len(self.solved), m, 3))
         arm = x - origin[:, None, :]
         for k in range(3):
-            jac[:, :, :, k] = np.cross(rot[:, None, :, k], arm)
-            jac[:, :, k, 3 + k] = 1.0
+            jac[:, k] = _cross(rot[:, None, :, k], arm)
+            jac[:, 3 + k, :, k] = 1.0
         for i, c in enumerate(self.solved):
             geo = located[self.joint_of[c]]
             idx = self.moved_markers[c]
-            column = jac[:, :, :, 6 + i]  # (a view: the assignment below fills jac)
-            column[:, idx] = (np.cross(geo.angular[c][:, None, :],
-                                       x[:, idx] - geo.point[:, None, :])
-                              + geo.linear[c][:, None, :])
-        jac = np.where(self.seen[:, :, None, None], jac * self.scale[..., None], 0.0)
-        return jac.reshape(n, 3 * m, -1)
+            jac[:, 6 + i, idx] = (_cross(geo.angular[c][:, None, :],
+                                         x[:, idx] - geo.point[:, None, :])
+                                  + geo.linear[c][:, None, :])
+        jac *= self.factor[sel][:, None]
+        return jac.reshape(n, jac.shape[1], 3 * m)
 
 
 def pose_model(model: OsimModel, markers: Markers,
@@ -210,13 +224,28 @@ def pose_model(model: OsimModel, markers: Markers,
     module); ``initial``: coordinate -> ``(n,)`` start values (rad, m); ``weights``:
     marker -> weight of its squared distance (1 for those not named; 0 leaves a marker
     out).  Long captures are solved in blocks of :data:`BLOCK` frames (the Jacobians of
-    a block in memory)."""
+    a block in memory); :func:`pose_model_job` is the same as a job."""
+    return run_job(pose_model_job(model, markers, initial, weights=weights,
+                                  iterations=iterations))
+
+
+def pose_model_job(model: OsimModel, markers: Markers,
+                   initial: Mapping[str, np.ndarray] | None = None, *,
+                   weights: Mapping[str, float] | None = None,
+                   iterations: int = 40) -> Job[ModelPose]:
+    """:func:`pose_model` as a job (:mod:`gaitlab.jobs`): yields a
+    :class:`~gaitlab.jobs.Progress` after each block of :data:`BLOCK` frames (fraction:
+    the frames solved), so that a cancel takes effect between two blocks; returns the
+    :class:`ModelPose`.  Every frame is solved on its own, so the blocks change nothing
+    in the result."""
     n = markers.n_frames
     if weights is not None:
         for k, w in weights.items():
             check_number(f"weight of marker {k}", w, "a weight >= 0", low=0.0)
     if n <= BLOCK:
-        return _pose_block(model, markers, initial, weights, iterations)
+        pose = _pose_block(model, markers, initial, weights, iterations)
+        yield Progress(1.0, f"inverse kinematics: {n} of {n} frames")
+        return pose
     parts = []
     for a in range(0, n, BLOCK):
         b = min(a + BLOCK, n)
@@ -225,6 +254,7 @@ def pose_model(model: OsimModel, markers: Markers,
         init = None if initial is None else {k: np.asarray(v)[a:b]
                                              for k, v in initial.items()}
         parts.append(_pose_block(model, sub, init, weights, iterations))
+        yield Progress(b / n, f"inverse kinematics: {b} of {n} frames")
     first = parts[0]
     cat = np.concatenate
     bodies = {b: BodyPose(b, cat([p.bodies[b].rotation for p in parts]),
@@ -264,33 +294,49 @@ def _pose_block(model: OsimModel, markers: Markers,
     good = np.isfinite(start.rotation).all(axis=(1, 2))
     rot = np.where(good[:, None, None], start.rotation, np.eye(3))
     origin = np.where(good[:, None], start.origin, 0.0)
-    r0 = problem.residual(rot, origin, q)
+    every = np.arange(n)
+    residual = problem.residual(rot, origin, q, every)
+    # the frames still iterating, and their residuals, costs, Jacobians and damping
+    act = every
+    r0 = residual
     cost = np.sum(r0**2, axis=1)
+    jac = problem.jacobian(rot, origin, q, act)
     damping = np.full(n, 1e-3)
-    p = 6 + len(solved)
+    eye = np.eye(6 + len(solved))
     for _ in range(iterations):
-        jac = problem.jacobian(rot, origin, q)
-        jtj = np.einsum("nri,nrj->nij", jac, jac)
-        grad = np.einsum("nri,nr->ni", jac, r0)
+        if act.size == 0:
+            break
+        jtj = jac @ jac.transpose(0, 2, 1)
+        grad = (jac @ r0[:, :, None])[:, :, 0]
         diag = np.einsum("nii->ni", jtj)
-        a = jtj + (damping[:, None] * (diag + 1e-12))[:, :, None] * np.eye(p)
+        a = jtj + (damping[:, None] * (diag + 1e-12))[:, :, None] * eye
         x = -np.linalg.solve(a, grad[:, :, None])[:, :, 0]
-        rot2, origin2, q2 = problem.stepped(rot, origin, q, x)
-        r2 = problem.residual(rot2, origin2, q2)
+        q_act = {c: v[act] for c, v in q.items()}
+        rot2, origin2, q2 = problem.stepped(rot[act], origin[act], q_act, x)
+        r2 = problem.residual(rot2, origin2, q2, act)
         cost2 = np.sum(r2**2, axis=1)
         better = cost2 < cost
-        rot = np.where(better[:, None, None], rot2, rot)
-        origin = np.where(better[:, None], origin2, origin)
+        took = act[better]
+        rot[took] = rot2[better]
+        origin[took] = origin2[better]
         for c in solved:
-            q[c] = np.where(better, q2[c], q[c])
+            q[c][took] = q2[c][better]
+        residual[took] = r2[better]
         r0 = np.where(better[:, None], r2, r0)
         cost = np.where(better, cost2, cost)
         # (floored: a coordinate no seen marker depends on keeps a solvable system)
         damping = np.where(better, np.maximum(damping / 3.0, 1e-9), damping * 4.0)
-        # done when every frame's step is below 0.1 um and 1e-7 rad (accepted or not:
-        # a refused large step is retried, more damped)
-        if np.all(np.abs(x).max(axis=1) < _TOLERANCE):
-            break
+        # a frame is done when its step is below 0.1 um and 1e-7 rad (accepted or not:
+        # a refused large step is retried, more damped); it then costs nothing more
+        going = np.abs(x).max(axis=1) >= _TOLERANCE
+        moved = better[going]
+        act, r0, cost, damping = act[going], r0[going], cost[going], damping[going]
+        jac = jac[going]
+        if moved.any():  # the Jacobians at the accepted steps
+            jac[moved] = problem.jacobian(rot[act[moved]], origin[act[moved]],
+                                          {c: v[act[moved]] for c, v in q.items()},
+                                          act[moved])
+    r0 = residual
     placed = problem.bodies(rot, origin, q, every=True)
     dist = np.linalg.norm(r0.reshape(n, -1, 3) / problem.scale, axis=2)
     seen = problem.seen
