@@ -141,3 +141,21 @@ def test_records(with_model):
         assert doc["settings"]["osim_model"] == rec["path"]
     assert any("joint definitions of subject01_simbody.osim" in a
                for a in model["assumptions"])
+
+
+def test_progress_of_the_model_step(shared_data):
+    """The analysis yields the inverse kinematics' steps within its model step (0.8 to
+    0.85), its fractions never going back."""
+    f = _folder(shared_data)
+    steps = []
+    run_job(analyze(f / "subject01_walk1.trc", AnalysisSettings(
+        static=f / "subject01_static.trc", grf=f / "subject01_walk1_grf.mot",
+        osim_model=f / "subject01_simbody.osim", plots=False, outputs="motion")),
+        steps.append)
+    fractions = [s.fraction for s in steps]
+    assert fractions == sorted(fractions)
+    ik = [s for s in steps if s.message.startswith("inverse kinematics")]
+    assert [(s.fraction, s.message) for s in ik] == [
+        (0.85, "inverse kinematics: 151 of 151 frames")]
+    at = steps.index(ik[0])
+    assert steps[at - 1].message == "the OpenSim model's joints"

@@ -88,7 +88,8 @@ def test_against_opensim_inverse_kinematics(data, pose):
         assert np.sqrt(np.mean(diff[window] ** 2)) < limit, c
     assert np.nanmean(pose.rms_m) < 0.021 and np.isfinite(pose.rms_m).all()
     assert len(pose.markers) == 31 and set(pose.bodies) >= {"pelvis", "femur_r", "toes_l"}
-    # the same in blocks of frames (as a long capture is solved)
+    # the same in blocks of frames (as a long capture is solved): every frame iterates
+    # on its own, and a block's first frame is warm-started from the frame before it
     from gaitlab.model import opensim_ik
 
     block = opensim_ik.BLOCK
@@ -97,8 +98,63 @@ def test_against_opensim_inverse_kinematics(data, pose):
         blocks = pose_model(model, markers)
     finally:
         opensim_ik.BLOCK = block
-    np.testing.assert_allclose(blocks.coordinates["knee_angle_l"],
-                               pose.coordinates["knee_angle_l"], atol=1e-7)
+    for c in pose.coordinates:
+        np.testing.assert_array_equal(blocks.coordinates[c], pose.coordinates[c], err_msg=c)
+    np.testing.assert_array_equal(blocks.rms_m, pose.rms_m)
+
+
+def test_the_job_steps_per_block_and_cancels_between_blocks(data, pose, monkeypatch):
+    """pose_model_job: one progress step per block (fractions increasing to 1), the same
+    result as pose_model; cancelled after its first step, it has solved one block."""
+    from gaitlab.errors import JobCancelled
+    from gaitlab.jobs import run_job
+    from gaitlab.model import opensim_ik
+
+    model, markers, _ = data
+    monkeypatch.setattr(opensim_ik, "BLOCK", 40)
+    steps = []
+    got = run_job(opensim_ik.pose_model_job(model, markers), steps.append)
+    assert [s.fraction for s in steps] == [40 / 151, 80 / 151, 120 / 151, 1.0]
+    assert steps[-1].message == "inverse kinematics: 151 of 151 frames"
+    for c in pose.coordinates:
+        np.testing.assert_array_equal(got.coordinates[c], pose.coordinates[c], err_msg=c)
+    for b in pose.bodies:
+        np.testing.assert_array_equal(got.bodies[b].origin, pose.bodies[b].origin)
+    solved = []
+    block = opensim_ik._pose_block
+
+    def counted(*args):
+        solved.append(args[1].n_frames)
+        return block(*args)
+
+    monkeypatch.setattr(opensim_ik, "_pose_block", counted)
+    seen = []
+    with pytest.raises(JobCancelled):
+        run_job(opensim_ik.pose_model_job(model, markers), seen.append, lambda: bool(seen))
+    assert solved == [40] and len(seen) == 1
+
+
+def test_compiled_solver_is_its_python_source(data, pose, monkeypatch):
+    """The compiled kernel (gaitlab.model._ik_kernel) and its Python source, run
+    uncompiled (every helper swapped for its py_func), solve frames alike."""
+    from gaitlab.model import _ik_kernel, opensim_ik
+
+    model, markers, _ = data
+    few = Markers(markers.positions[60:63], markers.labels, markers.raw_labels,
+                  markers.rate_hz)
+    compiled = pose_model(model, few)
+    for name in ("_function", "_turn", "_evaluate", "_normal_equations", "_solve_spd"):
+        monkeypatch.setattr(_ik_kernel, name, getattr(_ik_kernel, name).py_func)
+    monkeypatch.setattr(opensim_ik, "solve_frames", _ik_kernel.solve_frames.py_func)
+    source = pose_model(model, few)
+    for c in compiled.solved:
+        np.testing.assert_allclose(source.coordinates[c], compiled.coordinates[c],
+                                   atol=1e-12, rtol=0, err_msg=c)
+    np.testing.assert_allclose(source.rms_m, compiled.rms_m, atol=1e-12, rtol=0)
+    # (and these frames are the whole trial's, to the solver's tolerance)
+    for c in compiled.solved:
+        np.testing.assert_allclose(compiled.coordinates[c], pose.coordinates[c][60:63],
+                                   atol=1e-6, err_msg=c)
 
 
 def test_marker_weights(data):

@@ -6,7 +6,9 @@ bodies held together by the joints.  Fitting each body alone to its own markers 
 the same: three soft-tissue thigh markers turn a femur 5-6 degrees away from where the
 chain puts it (subject01_walk1 against OpenSim's IK), and the knee's axis with it.  This
 is that least-squares problem, solved per frame by Levenberg-Marquardt with the
-chain's analytic Jacobian, all frames of a block at once:
+chain's analytic Jacobian (compiled: :mod:`gaitlab.model._ik_kernel`), frame after
+frame in blocks of :data:`BLOCK` (:func:`pose_model_job` yields its progress per block;
+a cancel stops between two):
 
 * the root body (the child of the ground's joint) is free: it starts at the rigid fit
   of its markers (:func:`gaitlab.model.opensim_joints.fit_bodies`) and moves by small
@@ -19,7 +21,10 @@ chain's analytic Jacobian, all frames of a block at once:
   solution, held the pelvis markers ten times as tight, see tests/test_opensim_ik.py);
   a marker unseen in a frame weighs nothing there;
 * the coordinates start from ``initial`` when given (e.g. gaitlab's own joint angles in
-  OpenSim's names), else from their defaults.
+  OpenSim's names), else from their defaults -- or from the previous frame's solution
+  (root pose and solved coordinates) when the markers sit closer to it (the warm
+  start: ~20% fewer iterations); each frame iterates until its own step is below
+  1e-7 (rad, m), so frames, and blocks, do not wait for one another.
 
 Coordinates in the model's units (rad, m); positions in the markers' lab axes, m.
 """
@@ -34,13 +39,21 @@ import numpy as np
 from gaitlab.capture.model import Markers
 from gaitlab.errors import ModelReadError, check_number
 from gaitlab.jobs import Job, Progress, run_job
-from gaitlab.model.opensim_joints import BodyPose, child_pose, fit_bodies, locate_joint
-from gaitlab.model.opensim_model import GROUND, OsimJoint, OsimModel
+from gaitlab.model._ik_kernel import solve_frames
+from gaitlab.model.opensim_joints import BodyPose, child_pose, fit_bodies
+from gaitlab.model.opensim_model import (
+    GROUND,
+    Constant,
+    LinearFunction,
+    MultiplierFunction,
+    OsimJoint,
+    OsimModel,
+)
 
 __all__ = ["ModelPose", "pose_model", "pose_model_job"]
 
 _TOLERANCE = 1e-7  # largest step of a converged frame (rad, m)
-#: Frames solved together (a block's Jacobians: ~16 kB a frame for gait2354).
+#: Frames per step of :func:`pose_model_job` (~0.2 s for gait2354 on one core).
 BLOCK = 1024
 
 
@@ -93,127 +106,120 @@ def _tree(model: OsimModel) -> tuple[OsimJoint, list[OsimJoint]]:
     return roots[0], order
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` over the last axis (broadcast; ``np.cross``'s formula, without its
-    axis bookkeeping)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 class _Problem:
     """The least-squares problem: parameters per frame ``[rotation (3), translation (3),
-    solved coordinates]``, each a step from the current root pose and coordinates.
-
-    Every evaluation takes ``sel``, the frames (indices into the block) it is for: the
-    solver keeps iterating only the frames that have not converged."""
+    solved coordinates]``, each a step from the current root pose and coordinates; the
+    model's chain as the flat arrays of the compiled solver (:meth:`arrays`)."""
 
     def __init__(self, model: OsimModel, order: list[OsimJoint], root: str,
-                 names: tuple[str, ...], measured: np.ndarray, weight: np.ndarray):
+                 names: tuple[str, ...], weight: np.ndarray):
         self.model = model
         self.order = order
         self.root = root
         self.names = names
-        # bodies in the order of their markers (reproducible, unlike a set's)
-        self.local = {b: [] for b in dict.fromkeys(model.markers[k].body for k in names)}
-        self.slots = {b: [] for b in self.local}
-        for i, k in enumerate(names):
-            self.local[model.markers[k].body].append(model.markers[k].location)
-            self.slots[model.markers[k].body].append(i)
-        self.local = {b: np.stack(v) for b, v in self.local.items()}
-        self.seen = np.isfinite(measured).all(axis=2)
-        self.measured = np.where(self.seen[:, :, None], measured, 0.0)
-        self.scale = np.sqrt(weight)[None, :, None]  # residuals times sqrt(weight)
-        # per frame and marker: sqrt(weight) where seen, 0 where not
-        self.factor = np.where(self.seen[:, :, None], self.scale, 0.0)
+        self.sqrt_weight = np.sqrt(weight)  # residuals times sqrt(weight)
         # only the joints on the way to a marked body move a marker
+        marked = list(dict.fromkeys(model.markers[k].body for k in names))
         needed: set[str] = set()
         parent_joint = {j.child.body: j for j in order}
-        for b in self.local:
+        for b in marked:
             while b in parent_joint:
                 needed.add(parent_joint[b].name)
                 b = parent_joint[b].parent.body
         self.chain = [j for j in order if j.name in needed]
         self.solved = tuple(c for j in self.chain for c in j.coordinates
                             if not model.coordinates[c].locked)
-        # per coordinate, its joint and the chain joints below it (what it moves)
-        below: dict[str, list[OsimJoint]] = {}
-        for k, j in enumerate(self.chain):
-            moved = {j.child.body}
-            sub = [j]
-            for later in self.chain[k + 1:]:
-                if later.parent.body in moved:
-                    moved.add(later.child.body)
-                    sub.append(later)
-            for c in j.coordinates:
-                below[c] = sub
-        # per solved coordinate: its joint, and the markers its joint carries
-        self.joint_of = {c: j.name for j in self.chain for c in j.coordinates}
-        self.moved_markers = {
-            c: np.array([i for b, slots in self.slots.items() for i in slots
-                         if b in {sj.child.body for sj in below[c]}], dtype=np.int64)
-            for c in self.solved}
+        #: the chain's coordinates (the solved ones and the locked ones), in joint order
+        self.columns = tuple(c for j in self.chain for c in j.coordinates)
 
-    def bodies(self, rot: np.ndarray, origin: np.ndarray, q: Mapping[str, np.ndarray],
-               every: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Root and chain bodies' poses (``every``: all the bodies below the root)."""
+    def bodies(self, rot: np.ndarray, origin: np.ndarray, q: Mapping[str, np.ndarray]
+               ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The poses of the root and every body below it."""
         out = {self.root: (rot, origin)}
-        for j in (self.order if every else self.chain):
+        for j in self.order:
             out[j.child.body] = child_pose(j, *out[j.parent.body], q)
         return out
 
-    def _positions(self, placed) -> np.ndarray:
-        """The model's markers ``(k, m, 3)`` on the placed bodies."""
-        rot = placed[self.root][0]
-        x = np.empty((rot.shape[0], len(self.names), 3))
-        for b, loc in self.local.items():
-            r, t = placed[b]
-            x[:, self.slots[b], :] = (r @ loc.T).transpose(0, 2, 1) + t[:, None, :]
-        return x
-
-    def residual(self, rot, origin, q, sel: np.ndarray) -> np.ndarray:
-        """Model minus measured marker positions ``(k, 3 m)`` of frames ``sel``, times
-        the square roots of the weights, zero where unseen."""
-        x = self._positions(self.bodies(rot, origin, q))
-        out = (x - self.measured[sel]) * self.factor[sel]
-        return out.reshape(out.shape[0], -1)
-
-    def stepped(self, rot, origin, q, x: np.ndarray):
-        """The pose after the parameter steps ``x (n, 6 + k)``."""
-        turn = _rotation_vectors(x[:, :3])
-        q2 = dict(q)
-        for k, c in enumerate(self.solved):
-            q2[c] = q[c] + x[:, 6 + k]
-        return rot @ turn, origin + x[:, 3:6], q2
-
-    def jacobian(self, rot, origin, q, sel: np.ndarray) -> np.ndarray:
-        """``d residual / d parameters`` of frames ``sel``, transposed: ``(k, 6 + p,
-        3 m)``, analytic: a marker ``x`` moves by ``(R e_k) x (x - o)`` for a small turn
-        of the root about its own axis ``k`` (``R``, ``o`` its pose), by ``e_k`` for a
-        shift, and for a coordinate of a joint above its body by the joint's columns,
-        ``w_q x (x - p) + v_q`` (:func:`~gaitlab.model.opensim_joints.locate_joint`)."""
-        placed = {self.root: (rot, origin)}
-        located = {}
+    def arrays(self) -> tuple:
+        """The model's arguments of :func:`~gaitlab.model._ik_kernel.solve_frames`, from
+        ``jparent`` to ``nzcount`` (see there and :func:`_function_arrays`)."""
+        body_index = {self.root: 0}
+        for k, j in enumerate(self.chain):
+            body_index[j.child.body] = k + 1
+        col = {c: i for i, c in enumerate(self.columns)}
+        jparent = np.array([body_index[j.parent.body] for j in self.chain], np.int64)
+        pr = np.array([j.parent.rotation for j in self.chain]).reshape(-1, 3, 3)
+        pt = np.array([j.parent.translation for j in self.chain], float).reshape(-1, 3)
+        cr = np.array([j.child.rotation for j in self.chain]).reshape(-1, 3, 3)
+        ct = np.array([j.child.translation for j in self.chain], float).reshape(-1, 3)
+        axes = [ax for j in self.chain for ax in j.axes]
+        afirst = np.cumsum([0] + [len(j.axes) for j in self.chain]).astype(np.int64)
+        akind = np.array([0 if ax.kind == "rotation" else 1 for ax in axes], np.int64)
+        avec = np.array([ax.axis for ax in axes], float).reshape(-1, 3)
+        acoord = np.array([col[ax.coordinates[0]] if ax.coordinates else -1 for ax in axes],
+                          np.int64)
+        aconst = np.array([0.0 if ax.coordinates else ax.constant for ax in axes])
+        functions = _function_arrays([ax.function for ax in axes])
+        qparam = np.array([6 + self.solved.index(c) if c in self.solved else -1
+                           for c in self.columns], np.int64)
+        joint_of = {c: k for k, j in enumerate(self.chain) for c in j.coordinates}
+        qjoint = np.array([joint_of[c] for c in self.columns], np.int64)
+        mbody = np.array([body_index[self.model.markers[k].body] for k in self.names],
+                         np.int64)
+        mloc = np.array([self.model.markers[k].location for k in self.names],
+                        float).reshape(-1, 3)
+        # which coordinate moves which marker: those of the joints above its body
+        above: dict[str, set[str]] = {self.root: set()}
         for j in self.chain:
-            parent = BodyPose(j.parent.body, *placed[j.parent.body], (), np.empty(0))
-            geo = locate_joint(j, parent, q)
-            placed[j.child.body] = (geo.child.rotation, geo.child.origin)
-            located[j.name] = geo
-        x = self._positions(placed)
-        n, m = x.shape[:2]
-        jac = np.zeros((n, 6 + len(self.solved), m, 3))
-        arm = x - origin[:, None, :]
-        for k in range(3):
-            jac[:, k] = _cross(rot[:, None, :, k], arm)
-            jac[:, 3 + k, :, k] = 1.0
-        for i, c in enumerate(self.solved):
-            geo = located[self.joint_of[c]]
-            idx = self.moved_markers[c]
-            jac[:, 6 + i, idx] = (_cross(geo.angular[c][:, None, :],
-                                         x[:, idx] - geo.point[:, None, :])
-                                  + geo.linear[c][:, None, :])
-        jac *= self.factor[sel][:, None]
-        return jac.reshape(n, jac.shape[1], 3 * m)
+            above[j.child.body] = above[j.parent.body] | set(j.coordinates)
+        moving = [[0, 1, 2, 3, 4, 5] + [6 + i for i, c in enumerate(self.solved)
+                                        if c in above[self.model.markers[k].body]]
+                  for k in self.names]
+        nzcount = np.array([len(v) for v in moving], np.int64)
+        nzcols = np.zeros((len(moving), max(nzcount, default=6)), np.int64)
+        for k, v in enumerate(moving):
+            nzcols[k, :len(v)] = v
+        pcol = np.array([-1] * 6 + [self.columns.index(c) for c in self.solved], np.int64)
+        return (jparent, pr, pt, cr, ct, afirst, akind, avec, acoord, aconst, *functions,
+                qparam, pcol, qjoint, mbody, mloc, self.sqrt_weight, nzcols, nzcount)
+
+
+def _function_arrays(functions: list) -> tuple:
+    """Per transform axis its function as ``fkind`` (0 constant, 1 linear, 2 SimmSpline),
+    ``fscale`` (a MultiplierFunction's scales, multiplied), ``fslope``, ``fint`` (a
+    line's slope and intercept, a constant's value in ``fint``) and ``fspl`` (a spline's
+    first point and point count in the flat ``sx, sy, sb, sc, sd``: its points and
+    cubic coefficients)."""
+    kind, scale, slope, intercept, spl = [], [], [], [], []
+    sx, sy, sb, sc, sd = [], [], [], [], []
+    start = 0
+    for f in functions:
+        s = 1.0
+        while isinstance(f, MultiplierFunction):
+            s *= f.scale
+            f = f.function
+        scale.append(s)
+        if isinstance(f, Constant):
+            kind.append(0)
+            slope.append(0.0)
+            intercept.append(f.value)
+            spl.append((0, 0))
+        elif isinstance(f, LinearFunction):
+            kind.append(1)
+            slope.append(f.slope)
+            intercept.append(f.intercept)
+            spl.append((0, 0))
+        else:  # SimmSpline (the reader refuses any other function)
+            kind.append(2)
+            slope.append(0.0)
+            intercept.append(0.0)
+            spl.append((start, f.x.size))
+            start += f.x.size
+            for dst, v in ((sx, f.x), (sy, f.y), (sb, f.b), (sc, f.c), (sd, f.d)):
+                dst.append(np.asarray(v, float))
+    flat = [np.concatenate(v) if v else np.zeros(1) for v in (sx, sy, sb, sc, sd)]
+    return (np.array(kind, np.int64), np.array(scale, float), np.array(slope, float),
+            np.array(intercept, float), np.array(spl, np.int64).reshape(-1, 2), *flat)
 
 
 def pose_model(model: OsimModel, markers: Markers,
@@ -243,17 +249,19 @@ def pose_model_job(model: OsimModel, markers: Markers,
         for k, w in weights.items():
             check_number(f"weight of marker {k}", w, "a weight >= 0", low=0.0)
     if n <= BLOCK:
-        pose = _pose_block(model, markers, initial, weights, iterations)
+        pose, _ = _pose_block(model, markers, initial, weights, iterations, None)
         yield Progress(1.0, f"inverse kinematics: {n} of {n} frames")
         return pose
     parts = []
+    last = None
     for a in range(0, n, BLOCK):
         b = min(a + BLOCK, n)
         sub = replace(markers, positions=markers.positions[a:b],
                       start_time_s=markers.start_time_s + a / markers.rate_hz)
         init = None if initial is None else {k: np.asarray(v)[a:b]
                                              for k, v in initial.items()}
-        parts.append(_pose_block(model, sub, init, weights, iterations))
+        pose, last = _pose_block(model, sub, init, weights, iterations, last)
+        parts.append(pose)
         yield Progress(b / n, f"inverse kinematics: {b} of {n} frames")
     first = parts[0]
     cat = np.concatenate
@@ -268,7 +276,12 @@ def pose_model_job(model: OsimModel, markers: Markers,
 
 def _pose_block(model: OsimModel, markers: Markers,
                 initial: Mapping[str, np.ndarray] | None,
-                weights: Mapping[str, float] | None, iterations: int) -> ModelPose:
+                weights: Mapping[str, float] | None, iterations: int,
+                last: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+                ) -> tuple[ModelPose, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
+    """The frames of one block; ``last``: the solution (root rotation, origin, chain
+    coordinates) of the frame before the block, its first frame's warm start; returns
+    the pose and the solution of its own last frame."""
     root_joint, order = _tree(model)
     root = root_joint.child.body
     n = markers.n_frames
@@ -288,58 +301,29 @@ def _pose_block(model: OsimModel, markers: Markers,
             q[c] = (np.array(v, dtype=float) if v is not None
                     else np.full(n, model.coordinates[c].default))
             q[c] = np.where(np.isfinite(q[c]), q[c], model.coordinates[c].default)
-    problem = _Problem(model, order, root, names, measured,
+    problem = _Problem(model, order, root, names,
                        np.array([float(weights.get(k, 1.0)) for k in names]))
     solved = problem.solved
     good = np.isfinite(start.rotation).all(axis=(1, 2))
-    rot = np.where(good[:, None, None], start.rotation, np.eye(3))
-    origin = np.where(good[:, None], start.origin, 0.0)
-    every = np.arange(n)
-    residual = problem.residual(rot, origin, q, every)
-    # the frames still iterating, and their residuals, costs, Jacobians and damping
-    act = every
-    r0 = residual
-    cost = np.sum(r0**2, axis=1)
-    jac = problem.jacobian(rot, origin, q, act)
-    damping = np.full(n, 1e-3)
-    eye = np.eye(6 + len(solved))
-    for _ in range(iterations):
-        if act.size == 0:
-            break
-        jtj = jac @ jac.transpose(0, 2, 1)
-        grad = (jac @ r0[:, :, None])[:, :, 0]
-        diag = np.einsum("nii->ni", jtj)
-        a = jtj + (damping[:, None] * (diag + 1e-12))[:, :, None] * eye
-        x = -np.linalg.solve(a, grad[:, :, None])[:, :, 0]
-        q_act = {c: v[act] for c, v in q.items()}
-        rot2, origin2, q2 = problem.stepped(rot[act], origin[act], q_act, x)
-        r2 = problem.residual(rot2, origin2, q2, act)
-        cost2 = np.sum(r2**2, axis=1)
-        better = cost2 < cost
-        took = act[better]
-        rot[took] = rot2[better]
-        origin[took] = origin2[better]
-        for c in solved:
-            q[c][took] = q2[c][better]
-        residual[took] = r2[better]
-        r0 = np.where(better[:, None], r2, r0)
-        cost = np.where(better, cost2, cost)
-        # (floored: a coordinate no seen marker depends on keeps a solvable system)
-        damping = np.where(better, np.maximum(damping / 3.0, 1e-9), damping * 4.0)
-        # a frame is done when its step is below 0.1 um and 1e-7 rad (accepted or not:
-        # a refused large step is retried, more damped); it then costs nothing more
-        going = np.abs(x).max(axis=1) >= _TOLERANCE
-        moved = better[going]
-        act, r0, cost, damping = act[going], r0[going], cost[going], damping[going]
-        jac = jac[going]
-        if moved.any():  # the Jacobians at the accepted steps
-            jac[moved] = problem.jacobian(rot[act[moved]], origin[act[moved]],
-                                          {c: v[act[moved]] for c, v in q.items()},
-                                          act[moved])
-    r0 = residual
-    placed = problem.bodies(rot, origin, q, every=True)
-    dist = np.linalg.norm(r0.reshape(n, -1, 3) / problem.scale, axis=2)
-    seen = problem.seen
+    rot = np.ascontiguousarray(np.where(good[:, None, None], start.rotation, np.eye(3)))
+    origin = np.ascontiguousarray(np.where(good[:, None], start.origin, 0.0))
+    seen = np.isfinite(measured).all(axis=2)
+    columns = problem.columns
+    qs = np.empty((n, len(columns)))
+    for i, c in enumerate(columns):
+        qs[:, i] = q[c]
+    resid = np.empty((n, 3 * len(names)))
+    taken = np.empty(n, np.int64)
+    solve_frames(rot, origin, qs, np.ascontiguousarray(np.where(seen[:, :, None], measured,
+                                                                0.0)),
+                 seen, *problem.arrays(), iterations, _TOLERANCE, last is not None,
+                 *(last or (np.eye(3), np.zeros(3), np.zeros(len(columns)))), resid, taken)
+    for i, c in enumerate(columns):
+        q[c] = qs[:, i]
+    r0 = resid
+    placed = problem.bodies(rot, origin, q)
+    dist = np.linalg.norm(r0.reshape(n, -1, 3) / problem.sqrt_weight[None, :, None],
+                          axis=2)
     count = seen.sum(axis=1)
     rms = np.sqrt(np.sum(dist**2, axis=1) / np.maximum(count, 1))
     worst = np.max(np.where(seen, dist, 0.0), axis=1)
@@ -352,4 +336,5 @@ def _pose_block(model: OsimModel, markers: Markers,
         bodies[b] = BodyPose(b, r, t, tuple(k for k in names if model.markers[k].body == b),
                              rms)
     coords = {c: np.where(bad, np.nan, v) for c, v in q.items()}
-    return ModelPose(root, coords, solved, bodies, names, rms, worst)
+    end = (rot[-1].copy(), origin[-1].copy(), qs[-1].copy()) if n else last
+    return ModelPose(root, coords, solved, bodies, names, rms, worst), end
