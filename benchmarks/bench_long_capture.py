@@ -1,6 +1,6 @@
 """A 10-minute capture at 100 Hz analysed end to end: time and peak memory.
 
-    python benchmarks/bench_long_capture.py [--minutes 10] [--rate 100] [--keep DIR]
+    python benchmarks/bench_long_capture.py [--minutes 10] [--rate 100] [--keep DIR] [--osim]
 
 The capture is OpenSim's example treadmill trial subject01_walk1 (markers 60 Hz, ground
 reactions 600 Hz), resampled to ``--rate`` Hz by cubic splines and repeated end to end
@@ -21,7 +21,9 @@ the files to the last file written; interpreter start-up and imports apart), in 
 CPU time as the other benchmarks (wall-clock alongside: on a shared machine it counts
 the time spent waiting for a processor too), and the
 child's peak resident memory (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss``), against
-the targets: under 10 s and under 2 GB.
+the targets: under 10 s and under 2 GB.  ``--osim``: the analysis (and its warm-up)
+with the scaled model subject01_simbody.osim's joints too (``gaitlab analyze --osim``:
+its inverse kinematics on every frame; the targets are those of the analysis without).
 """
 
 from __future__ import annotations
@@ -141,11 +143,14 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--keep", metavar="DIR", help="write the capture and results here")
+    ap.add_argument("--osim", action="store_true",
+                    help="with the scaled OpenSim model's joints (--osim subject01_simbody.osim)")
     ap.add_argument("--cold", action="store_true",
                     help="no warm-up analysis in the child: its first-use imports count too")
     args = ap.parse_args()
     C.check_data()
-    C.header(f"A {args.minutes:g}-minute capture at {args.rate:g} Hz analysed end to end")
+    C.header(f"A {args.minutes:g}-minute capture at {args.rate:g} Hz analysed end to end"
+             + (f" with --osim {C.MODEL_OSIM.name}" if args.osim else ""))
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(args.keep) if args.keep else Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
@@ -164,6 +169,10 @@ def main() -> int:
             job["warm_up"] = {"path": str(C.WALK_TRC), "static": str(C.STATIC_TRC),
                               "grf": str(C.GRF_MOT), "external_loads": str(C.GRF_XML),
                               "out_dir": str(folder / "warm_up")}
+        if args.osim:
+            for j in (job, job.get("warm_up")):
+                if j is not None:
+                    j["osim_model"] = str(C.MODEL_OSIM)
         w0 = time.perf_counter()
         r = subprocess.run([sys.executable, str(Path(__file__).with_name("_pipeline.py")),
                             json.dumps(job)], capture_output=True, text=True, timeout=1800)

@@ -143,19 +143,36 @@ def test_records(with_model):
                for a in model["assumptions"])
 
 
-def test_progress_of_the_model_step(shared_data):
-    """The analysis yields the inverse kinematics' steps within its model step (0.8 to
-    0.85), its fractions never going back."""
+def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch):
+    """The analysis yields the inverse kinematics' steps, block by block, within its
+    model step (0.8 to 0.85), its fractions never going back; cancelled at the first of
+    them, it stops there: one block solved."""
+    from gaitlab.errors import JobCancelled
+    from gaitlab.model import opensim_ik
+
     f = _folder(shared_data)
+    settings = AnalysisSettings(static=f / "subject01_static.trc",
+                                grf=f / "subject01_walk1_grf.mot", plots=False,
+                                osim_model=f / "subject01_simbody.osim", outputs="motion")
+    monkeypatch.setattr(opensim_ik, "BLOCK", 80)
     steps = []
-    run_job(analyze(f / "subject01_walk1.trc", AnalysisSettings(
-        static=f / "subject01_static.trc", grf=f / "subject01_walk1_grf.mot",
-        osim_model=f / "subject01_simbody.osim", plots=False, outputs="motion")),
-        steps.append)
+    run_job(analyze(f / "subject01_walk1.trc", settings), steps.append)
     fractions = [s.fraction for s in steps]
     assert fractions == sorted(fractions)
-    ik = [s for s in steps if s.message.startswith("inverse kinematics")]
-    assert [(s.fraction, s.message) for s in ik] == [
-        (0.85, "inverse kinematics: 151 of 151 frames")]
-    at = steps.index(ik[0])
-    assert steps[at - 1].message == "the OpenSim model's joints"
+    ik = [(s.fraction, s.message) for s in steps if s.message.startswith("inverse kin")]
+    assert ik == [(pytest.approx(0.8 + 0.05 * 80 / 151), "inverse kinematics: 80 of 151 "
+                   "frames"), (pytest.approx(0.85), "inverse kinematics: 151 of 151 frames")]
+    assert steps[fractions.index(ik[0][0]) - 1].message == "the OpenSim model's joints"
+    solved = []
+    block = opensim_ik._pose_block
+
+    def counted(*args):
+        solved.append(args[1].n_frames)
+        return block(*args)
+
+    monkeypatch.setattr(opensim_ik, "_pose_block", counted)
+    seen = []
+    with pytest.raises(JobCancelled):
+        run_job(analyze(f / "subject01_walk1.trc", settings), seen.append,
+                lambda: bool(seen) and seen[-1].message.startswith("inverse kin"))
+    assert solved == [80] and seen[-1].message == "inverse kinematics: 80 of 151 frames"

@@ -121,7 +121,10 @@ def _evaluate(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind, a
                         dp[c, i] = 0.0
         for a in range(afirst[jn], afirst[jn + 1]):
             c = acoord[a]
-            if c >= 0:
+            if c >= 0 and fkind[a] == 1:  # (a line, most axes: written out, not called)
+                v = fscale[a] * (fslope[a] * q[c] + fint[a])
+                dv = fscale[a] * fslope[a]
+            elif c >= 0:
                 v, dv = _function(a, q[c], fkind, fscale, fslope, fint, fspl, sx, sy, sb,
                                   sc, sd)
             else:
