@@ -15,7 +15,8 @@ before this kernel: the chain's transform as
 :func:`gaitlab.model.opensim_joints.child_pose` / ``locate_joint``, the same analytic
 Jacobian, damping and acceptance rule, the same stopping step); sums are written out in
 a fixed order, so the coordinates agree with it to the solver's tolerance (1e-7 rad or
-m per step; measured 1e-8 on subject01_walk1), not to the last bit.
+m per step; at most 7e-8 apart on subject01_walk1, warm start included), not to
+the last bit.
 
 Compiled by numba on first use and cached on disk (``cache=True``); ``solve_frames.
 py_func`` is the same code uncompiled (tests/test_opensim_ik.py runs it).

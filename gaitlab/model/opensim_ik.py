@@ -242,8 +242,9 @@ def pose_model_job(model: OsimModel, markers: Markers,
     """:func:`pose_model` as a job (:mod:`gaitlab.jobs`): yields a
     :class:`~gaitlab.jobs.Progress` after each block of :data:`BLOCK` frames (fraction:
     the frames solved), so that a cancel takes effect between two blocks; returns the
-    :class:`ModelPose`.  Every frame is solved on its own, so the blocks change nothing
-    in the result."""
+    :class:`ModelPose`.  A block's first frame may start from the solution of the frame
+    before it, as any other frame (the warm start, see the module), so the blocks change
+    nothing in the result."""
     n = markers.n_frames
     if weights is not None:
         for k, w in weights.items():
