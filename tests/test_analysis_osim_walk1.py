@@ -144,9 +144,9 @@ def test_records(with_model):
 
 
 def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch):
-    """The analysis yields the inverse kinematics' steps, block by block, within its
-    model step (0.8 to 0.85), its fractions never going back; cancelled at the first of
-    them, it stops there: one block solved."""
+    """The analysis yields the inverse kinematics' steps, block by block, and the model
+    joints', within its model step (0.8 to 0.85), its fractions never going back;
+    cancelled at the first of them, it stops there: one block solved."""
     from gaitlab.errors import JobCancelled
     from gaitlab.model import opensim_ik
 
@@ -160,9 +160,14 @@ def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch):
     fractions = [s.fraction for s in steps]
     assert fractions == sorted(fractions)
     ik = [(s.fraction, s.message) for s in steps if s.message.startswith("inverse kin")]
-    assert ik == [(pytest.approx(0.8 + 0.05 * 80 / 151), "inverse kinematics: 80 of 151 "
-                   "frames"), (pytest.approx(0.85), "inverse kinematics: 151 of 151 frames")]
+    assert ik == [(pytest.approx(0.8 + 0.045 * 80 / 151), "inverse kinematics: 80 of 151 "
+                   "frames"), (pytest.approx(0.845), "inverse kinematics: 151 of 151 frames")]
     assert steps[fractions.index(ik[0][0]) - 1].message == "the OpenSim model's joints"
+    # then the joints located, one step each (up to the next analysis step's 0.85)
+    located = [s for s in steps if s.message.endswith(" located")]
+    assert [s.message for s in located] == [f"the model's {j} located" for j in (
+        "hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")]
+    assert located[-1].fraction == pytest.approx(0.85)
     solved = []
     block = opensim_ik._pose_block
 

@@ -40,7 +40,7 @@ import numpy as np
 from gaitlab.analysis.generalized_forces import column_name
 from gaitlab.capture.model import Markers
 from gaitlab.dynamics.newton_euler import JointLoads
-from gaitlab.jobs import Job, run_job
+from gaitlab.jobs import Job, Progress, forward, run_job
 from gaitlab.model.opensim_ik import ModelPose, pose_model_job
 from gaitlab.model.opensim_joints import JointGeometry, generalized_force, locate_joint
 from gaitlab.model.opensim_model import OsimModel
@@ -135,20 +135,23 @@ def model_joints(model: OsimModel, markers: Markers,
 def model_joints_job(model: OsimModel, markers: Markers,
                      coordinates_deg: Mapping[str, np.ndarray]) -> Job[ModelJoints]:
     """:func:`model_joints` as a job: the inverse kinematics' progress, block by block
-    (:func:`gaitlab.model.opensim_ik.pose_model_job`); returns the :class:`ModelJoints`."""
+    (:func:`gaitlab.model.opensim_ik.pose_model_job`, the first 90%), then one step per
+    joint located (~0.1 s each on 60,000 frames); returns the :class:`ModelJoints`."""
     start = {k: (np.asarray(v, float) if k in LINEAR_COORDINATES
                  else np.radians(np.asarray(v, float)))
              for k, v in coordinates_deg.items()}
-    pose = yield from pose_model_job(model, markers, start)
+    pose = yield from forward(pose_model_job(model, markers, start), 0.0, 0.9)
     joints = {}
     geometry = {}
-    for ours, theirs in matching_joints(model).items():
+    matching = matching_joints(model)
+    for k, (ours, theirs) in enumerate(matching.items()):
         j = model.joint(theirs)
         parent = pose.bodies.get(j.parent.body)
         if parent is None:
             continue  # its parent is not below the placed root
         joints[ours] = theirs
         geometry[ours] = locate_joint(j, parent, pose.coordinates)
+        yield Progress(0.9 + 0.1 * (k + 1) / len(matching), f"the model's {theirs} located")
     return ModelJoints(model, pose, joints, geometry)
 
 
