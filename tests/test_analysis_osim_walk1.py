@@ -181,3 +181,21 @@ def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch):
         run_job(analyze(f / "subject01_walk1.trc", settings), seen.append,
                 lambda: bool(seen) and seen[-1].message.startswith("inverse kin"))
     assert solved == [80] and seen[-1].message == "inverse kinematics: 80 of 151 frames"
+
+
+def test_a_capture_that_cannot_place_the_model_is_refused_before_the_work(shared_data):
+    """gait-raw.c3d (Helen Hayes labels) with the gait2354 model: refused at the markers
+    step, before any centre or angle is computed, naming the model, the capture and the
+    pelvis markers the model needs."""
+    from gaitlab.errors import ModelReadError
+
+    f = _folder(shared_data)
+    steps = []
+    with pytest.raises(ModelReadError) as info:
+        run_job(analyze(shared_data / "c3d-org" / "gait-raw.c3d", AnalysisSettings(
+            osim_model=f / "subject01_simbody.osim", plots=False)), steps.append)
+    text = str(info.value)
+    assert text.startswith(str(f / "subject01_simbody.osim"))
+    assert "gait-raw.c3d has 0 of the root body pelvis's markers (R.ASIS, L.ASIS, " in text
+    assert "LASI" in text  # the capture's own labels, to see the naming difference
+    assert [s.message for s in steps] == ["reading", "markers"]

@@ -249,8 +249,8 @@ def test_joint_on_an_unplaced_parent_is_refused(data):
     # a capture whose labels are not the model's: said, with the model file
     other = Markers(markers.positions, tuple(f"X{k}" for k in markers.labels),
                     markers.raw_labels, markers.rate_hz)
-    with pytest.raises(ModelReadError, match="fewer than three of the root body pelvis's "
-                       "markers are in the capture") as info:
+    with pytest.raises(ModelReadError, match=r"the capture has 0 of the root body pelvis's "
+                       r"markers \(R.ASIS, L.ASIS, V.Sacral\), at least 3 needed") as info:
         pose_model(model, other)
     assert str(info.value).startswith(model.path)
     pelvis = BodyPose("pelvis", np.eye(3)[None], np.zeros((1, 3)), (), np.zeros(1))

@@ -495,6 +495,10 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     clock = time_module.perf_counter()
     markers = canonical_markers(capture)
     raw_markers = markers
+    if osim is not None:  # a capture that cannot place the model: refused before the work
+        from gaitlab.model.opensim_ik import check_markers
+
+        check_markers(osim, markers.labels, Path(str(source)).name if source else None)
     cal = settings.calibration
     static_cap = _load_static(settings)
     static_markers = canonical_markers(static_cap) if static_cap is not None else None

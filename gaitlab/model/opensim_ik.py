@@ -40,7 +40,7 @@ from gaitlab.capture.model import Markers
 from gaitlab.errors import ModelReadError, check_number
 from gaitlab.jobs import Job, Progress, run_job
 from gaitlab.model._ik_kernel import solve_frames
-from gaitlab.model.opensim_joints import BodyPose, child_pose, fit_bodies
+from gaitlab.model.opensim_joints import MIN_MARKERS, BodyPose, child_pose, fit_bodies
 from gaitlab.model.opensim_model import (
     GROUND,
     Constant,
@@ -50,7 +50,7 @@ from gaitlab.model.opensim_model import (
     OsimModel,
 )
 
-__all__ = ["ModelPose", "pose_model", "pose_model_job"]
+__all__ = ["ModelPose", "check_markers", "pose_model", "pose_model_job"]
 
 _TOLERANCE = 1e-7  # largest step of a converged frame (rad, m)
 #: Frames per step of :func:`pose_model_job` (~0.2 s for gait2354 on one core).
@@ -104,6 +104,23 @@ def _tree(model: OsimModel) -> tuple[OsimJoint, list[OsimJoint]]:
                 order.append(j)
                 frontier.append(j.child.body)
     return roots[0], order
+
+
+def check_markers(model: OsimModel, labels, capture: str | None = None) -> None:
+    """Raise :class:`ModelReadError` when a capture with these marker ``labels`` cannot
+    place ``model``: fewer than three of its root body's markers among them (the message
+    names the capture, the markers the model needs there, and those it has)."""
+    root = _tree(model)[0].child.body
+    wanted = list(model.body_markers(root))
+    have = set(labels)
+    if sum(k in have for k in wanted) >= MIN_MARKERS:
+        return
+    where = f"the capture {capture}" if capture else "the capture"
+    raise ModelReadError(
+        model.path, f"{where} has {sum(k in have for k in wanted)} of the root body "
+        f"{root}'s markers ({', '.join(wanted) or 'none in the model'}), at least "
+        f"{MIN_MARKERS} needed to place the model; its labels: "
+        f"{', '.join(sorted(have)[:12])}{' ...' if len(have) > 12 else ''}")
 
 
 class _Problem:
@@ -291,9 +308,9 @@ def _pose_block(model: OsimModel, markers: Markers,
                   and weights.get(k, 1.0) > 0
                   and (m.body == root or any(j.child.body == m.body for j in order)))
     start = fit_bodies(model, markers, [root]).get(root)
-    if start is None:
-        raise ModelReadError(model.path, f"fewer than three of the root body {root}'s "
-                             "markers are in the capture: the model cannot be placed")
+    if start is None:  # too few of the root's markers among the labels: said here
+        check_markers(model, markers.labels)
+        raise ModelReadError(model.path, f"the root body {root} cannot be placed")
     measured = markers.positions[:, [markers.index(k) for k in names], :]
     q: dict[str, np.ndarray] = {}
     for j in order:
