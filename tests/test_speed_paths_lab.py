@@ -132,7 +132,7 @@ def test_detection_with_python_kernels_is_the_same(shared_data, monkeypatch, fil
         if isinstance(obj, CPUDispatcher):
             monkeypatch.setattr(K, name, obj.py_func)
             swapped += 1
-    assert swapped >= 7
+    assert swapped >= 11
     assert _fields(LF.detect_lab_frame(cap)) == compiled
 
 
@@ -140,3 +140,39 @@ def _fields(lab):
     return (lab.vertical_axis, lab.progression_axis, lab.treadmill, lab.belt_speed_m_s,
             lab.method, lab.rotation.tobytes())
 
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_medians_means_and_fractions_equal_numpy(seed, quiet):
+    """The median along any axis, the median of a whole array, ``nan_to_num``, the
+    column ``nanmean`` and the finite fraction (``_lab_kernels``' later kernels) against
+    numpy and against their own source."""
+    rng = np.random.default_rng(200 + seed)
+    for trial in range(12):
+        n, k = int(rng.integers(1, 120)), int(rng.integers(1, 20))
+        p = _positions(rng, n, k)
+        if trial % 3 == 0:
+            p[:, 0, :] = np.nan
+        if trial % 4 == 0:
+            p[:2] = -0.0
+            p[3:5, :, 1] = np.inf
+        for axis in (0, 1, 2, -1):
+            want = np.nanmedian(p, axis=axis)
+            assert _same(LF._nanmedian(p, axis), want)
+            s = np.sort(np.moveaxis(p, axis, 1), axis=1)
+            assert _same(K.median_middle(s), K.median_middle.py_func(s))
+            assert _same(K.median_middle(s), np.nanmedian(s, axis=1))
+        for a in (p[..., 0], p[:, 0, 2], p[:, :, 1].ravel()):
+            if np.isfinite(a).any():
+                assert _same(LF._median_of(a), np.nanmedian(a))
+            fin = a[~np.isnan(a)]
+            if fin.size:
+                assert _same(LF._median_of(fin), np.median(fin))
+        flat = p.ravel()
+        for f in (K.nan_to_num, K.nan_to_num.py_func):
+            assert _same(f(flat), np.nan_to_num(flat))
+        a = p[:, :, 0]
+        for f in (K.column_nanmean, K.column_nanmean.py_func):
+            assert _same(f(np.ascontiguousarray(a)), np.nanmean(a, axis=0))
+        for f in (K.finite_fraction, K.finite_fraction.py_func):
+            assert _same(f(p[..., 0]), np.mean(np.isfinite(p[..., 0]), axis=0))

@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["median_lanes", "percentile_columns", "group_mean", "marker_std_max"]
+__all__ = ["median_lanes", "percentile_columns", "group_mean", "marker_std_max", "median_middle",
+           "nan_to_num", "column_nanmean", "finite_fraction"]
 
 _BIG = float(np.finfo(float).max)
 
@@ -249,3 +250,81 @@ def loaded_sum(f, threshold):  # pragma: no cover - compiled
         seen = True
     return out, seen
 
+
+
+@njit(cache=True, error_model="numpy")
+def median_middle(s):  # pragma: no cover - compiled
+    """``np.nanmedian(a, axis=1)`` of a 3-D array ``(p, n, q)`` from it sorted along
+    that axis (``np.sort(a, axis=1)``, NaN last): :func:`median_lanes` on each lane
+    ``s[i, :, j]`` -- the middle finite value, or the mean of the middle two (``+
+    0.0``); NaN for a lane without one.  ``(p, q)`` out."""
+    p, n, q = s.shape
+    out = np.empty((p, q))
+    for i in range(p):
+        for j in range(q):
+            c = n
+            while c > 0 and np.isnan(s[i, c - 1, j]):
+                c -= 1
+            if c == 0:
+                out[i, j] = np.nan
+                continue
+            lo = s[i, (c - 1) // 2, j]
+            hi = s[i, c // 2, j]
+            if c % 2 == 1:
+                out[i, j] = lo + 0.0
+            else:
+                out[i, j] = (lo + hi) / 2 + 0.0
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def nan_to_num(a):  # pragma: no cover - compiled
+    """``np.nan_to_num(a)`` of a 1-D float array: NaN 0.0, +-inf the largest finite
+    float of that sign, a new array."""
+    out = np.empty(a.size)
+    for i in range(a.size):
+        v = a[i]
+        if np.isnan(v):
+            v = 0.0
+        elif v == np.inf:
+            v = _BIG
+        elif v == -np.inf:
+            v = -_BIG
+        out[i] = v
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def column_nanmean(a):  # pragma: no cover - compiled
+    """``np.nanmean(a, axis=0)`` of a 2-D array: per column the sum (NaN counted as 0,
+    from 0.0, row after row) of its non-NaN values divided by their count; NaN for a
+    column without one."""
+    n, k = a.shape
+    out = np.empty(k)
+    for j in range(k):
+        s = 0.0
+        c = 0
+        for t in range(n):
+            v = a[t, j]
+            if np.isnan(v):
+                v = 0.0
+            else:
+                c += 1
+            s += v
+        out[j] = s / c if c > 0 else np.nan
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def finite_fraction(a):  # pragma: no cover - compiled
+    """``np.mean(np.isfinite(a), axis=0)`` of a 2-D array: each column's count of finite
+    values divided by the number of rows."""
+    n, k = a.shape
+    out = np.empty(k)
+    for j in range(k):
+        c = 0
+        for t in range(n):
+            if np.isfinite(a[t, j]):
+                c += 1
+        out[j] = c / n
+    return out

@@ -97,10 +97,26 @@ def _nanmedian(a: np.ndarray, axis: int) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.ndim < 2 or a.shape[axis] >= 600:
         return _quiet(np.nanmedian, a, axis=axis)
-    moved = np.moveaxis(a, axis, -1)
-    lanes = np.sort(moved, axis=-1).reshape(-1, moved.shape[-1])
-    out = K.median_lanes(lanes).reshape(moved.shape[:-1])
+    axis = axis % a.ndim
+    # sorted along ``axis`` where it is (a C-ordered copy: no moved axis to copy back),
+    # its lanes seen as (before, n, after)
+    s = np.sort(a, axis=axis)
+    lanes = s.reshape(_prod(a.shape[:axis]), a.shape[axis], _prod(a.shape[axis + 1:]))
+    out = K.median_middle(lanes).reshape(a.shape[:axis] + a.shape[axis + 1:])
     return out[()] if out.ndim == 0 else out
+
+
+def _prod(shape: tuple[int, ...]) -> int:
+    out = 1
+    for d in shape:
+        out *= d
+    return out
+
+
+def _median_of(a: np.ndarray) -> float:
+    """``np.nanmedian(a)`` of a non-empty array, the same value (of an array without NaN,
+    ``np.median(a)``): the middle of its sorted finite values, as :func:`_nanmedian`."""
+    return float(K.median_lanes(np.sort(a, axis=None)[None])[0])
 
 
 def _nanmedian_numpy(a: np.ndarray, axis: int) -> np.ndarray:
@@ -268,7 +284,8 @@ class _Motion:
         # (and so is any non-finite one): compiled, in place
         K.mark_gaps(pos)
         self.dt = stride / rate_hz
-        valid = np.mean(np.isfinite(pos[..., 0]), axis=0) if pos.shape[0] else np.zeros(0)
+        # np.mean(np.isfinite(pos[..., 0]), axis=0), compiled
+        valid = K.finite_fraction(pos[..., 0]) if pos.shape[0] else np.zeros(0)
         keep = valid >= _MIN_VALID
         if not keep.any():
             keep = valid > 0
@@ -280,7 +297,8 @@ class _Motion:
         moving = keep & (std > _STATIC_STD_M)
         # Fixed lab markers would pull the body velocity to zero: drop them when the body
         # moves (in a static trial every marker sways by millimetres: keep them all).
-        body_moves = keep.any() and float(np.median(std[keep])) > 4 * _STATIC_STD_M
+        # (np.median of finite values: _median_of)
+        body_moves = keep.any() and _median_of(std[keep]) > 4 * _STATIC_STD_M
         self.use = moving if body_moves and moving.sum() >= 3 else keep
         self.pos = pos
         self.n_frames = pos.shape[0]
@@ -296,17 +314,18 @@ class _Motion:
             # the stepping legs, whose median would bias it), integrated to a displacement.
             amp = np.linalg.norm(self.swing, axis=1)
             idx = np.flatnonzero(self.use)
-            calm = idx[amp[idx] <= np.median(amp[idx])] if idx.size >= 6 else idx
+            calm = idx[amp[idx] <= _median_of(amp[idx])] if idx.size >= 6 else idx
             self.calm = calm
             vel = np.diff(pos[:, calm, :], axis=0) / self.dt
-            self.body_vel = np.nan_to_num(_nanmedian(vel, axis=1), nan=0.0)
+            med = _nanmedian(vel, axis=1)
+            self.body_vel = K.nan_to_num(med.ravel()).reshape(med.shape)  # np.nan_to_num
             self.body = np.vstack([np.zeros((1, 3)), np.cumsum(self.body_vel * self.dt, axis=0)])
         else:
             self.body_vel = np.zeros((0, 3))
             self.body = np.zeros((self.n_frames, 3))
         self.net = self.body[-1] - self.body[0] if self.n_frames else np.zeros(3)
         spread = K.spread(pos, self.use)  # nanmax - nanmin of ``used`` over its markers
-        self.spread_p10 = np.nan_to_num(_nanpercentile(spread, 10))
+        self.spread_p10 = K.nan_to_num(_nanpercentile(spread, 10))  # np.nan_to_num
         # (the body's path is finite: numpy's percentile, without its ~0.1 ms a call)
         self.travel = _nanpercentile(self.body, 98) - _nanpercentile(self.body, 2)
         self.heights = _nanmedian(pos, axis=0)  # (m, 3) per-marker medians
@@ -324,9 +343,10 @@ class _Motion:
             return 0.0
         step = np.linalg.norm(np.diff(rel, axis=0), axis=2)  # (n-1, markers)
         seen = np.isfinite(step)
-        per_marker = np.where(seen.any(axis=0), _quiet(np.nanmean, step, axis=0), np.nan)
+        # np.nanmean(step, axis=0), compiled
+        per_marker = np.where(seen.any(axis=0), K.column_nanmean(step), np.nan)
         path = per_marker * step.shape[0]
-        return float(np.nanmedian(path)) if np.isfinite(path).any() else 0.0
+        return _median_of(path) if np.isfinite(path).any() else 0.0
 
     def relative_velocity(self, idx: np.ndarray) -> np.ndarray:
         if self.n_frames < 2:
@@ -357,7 +377,7 @@ def _geometric_vertical(motion: _Motion) -> tuple[int, float, str]:
                 f"geometry (largest steady marker extent {motion.spread_p10[axis]:.2f} m; "
                 f"swinging markers at the {'low' if corr < 0 else 'high'} end, r={corr:+.2f})"
             )
-    median_h = float(np.nanmedian(h)) if np.isfinite(h).any() else 0.0
+    median_h = _median_of(h) if np.isfinite(h).any() else 0.0  # np.nanmedian(h)
     if abs(median_h) > 0.2 * max(motion.spread_p10[axis], 1e-6):
         return axis, np.sign(median_h), (
             f"geometry (largest steady marker extent {motion.spread_p10[axis]:.2f} m; "
@@ -472,7 +492,7 @@ def _belt_speed(motion: _Motion, feet: np.ndarray, up: np.ndarray,
     stance = (h <= lo + 0.25 * (hi - lo)) & (np.abs(vel @ up) < 0.25)
     v = (vel @ forward)[stance]
     v = v[np.isfinite(v)]
-    return float(-np.median(v)) if v.size >= 5 else None
+    return -_median_of(v) if v.size >= 5 else None  # -np.median(v)
 
 
 def _treadmill_direction(motion: _Motion, feet: np.ndarray, axis: int,
@@ -480,7 +500,7 @@ def _treadmill_direction(motion: _Motion, feet: np.ndarray, axis: int,
                          notes: list[str]) -> float:
     """Sign of the walking direction along ``axis`` for a body that stays put."""
     rel_v = motion.relative_velocity(feet)[..., axis]
-    med_v = float(_quiet(np.nanmedian, rel_v)) if rel_v.size else np.nan
+    med_v = _median_of(rel_v) if rel_v.size else np.nan  # np.nanmedian(rel_v)
     # A stance foot drifts back slowly for ~60 % of the cycle, a swing foot flies forward:
     # the median foot velocity relative to the body points backwards.
     asym = -np.sign(med_v) if np.isfinite(med_v) and abs(med_v) >= _ASYM_SPEED else 0.0
@@ -511,7 +531,7 @@ def _progression_from_markers(
     travel = float(np.linalg.norm(net_h))
     speed = travel / motion.duration if motion.duration > 0 else 0.0
     feet = _feet(motion, groups, up)
-    excursion = np.median(motion.swing[feet], axis=0)
+    excursion = _nanmedian(motion.swing[feet], axis=0)  # np.median: swing is finite
     excursion[up_axis] = 0.0
     facing, facing_text = _facing(motion, groups, horiz)
     stepping = excursion.max() >= _STEPPING_STD_M
