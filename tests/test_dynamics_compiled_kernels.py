@@ -179,6 +179,26 @@ def test_percentile_and_median_are_numpys():
     assert np.isnan(finite_median(np.zeros(0)))
 
 
+def test_nan_to_num_is_numpys():
+    rng = np.random.default_rng(11)
+    for shape in ((0,), (1,), (7,), (73, 3), (5, 4, 3)):
+        x = rng.normal(size=shape) * 1e3
+        x[rng.random(shape) < 0.2] = np.nan
+        x[rng.random(shape) < 0.05] = np.inf
+        x[rng.random(shape) < 0.05] = -np.inf
+        x[rng.random(shape) < 0.05] = -0.0
+        want = np.nan_to_num(x)
+        for fn in (body_mod.nan_to_num, lambda a: body_mod._nan_to_num_flat.py_func(
+                a.ravel()).reshape(a.shape)):
+            got = fn(x)
+            assert got.shape == want.shape and got.dtype == want.dtype
+            assert np.array_equal(got, want) and np.array_equal(np.signbit(got),
+                                                                np.signbit(want))
+        got = body_mod.nan_to_num(x.T)  # not contiguous
+        assert np.array_equal(got, np.nan_to_num(x.T))
+        assert not np.shares_memory(body_mod.nan_to_num(x), x)
+
+
 def test_filter_and_derivative_are_scipys_and_numpys(walk1):
     body = walk1[0]
     x = np.concatenate([p for f in body.feet.values() for p in f.points.values()], axis=1)

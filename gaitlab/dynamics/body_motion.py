@@ -16,7 +16,7 @@ from numba import njit
 from gaitlab.gravity import GRAVITY
 
 __all__ = ["GRAVITY", "SegmentMotion", "FootContactPoints", "BodyMotion", "cross", "rotate",
-           "rotate_t", "nan_to_zero"]
+           "rotate_t", "nan_to_zero", "nan_to_num"]
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` of vectors on the last axis (``(..., 3)``, broadcast), the same values.
@@ -109,6 +109,22 @@ def nan_to_num_scalar(x):  # pragma: no cover - compiled
     if np.isinf(x):
         return _BIG if x > 0 else -_BIG
     return x
+
+
+@njit(cache=True, error_model="numpy")
+def _nan_to_num_flat(x):  # pragma: no cover - compiled
+    """:func:`nan_to_num_scalar` of each value of a 1-D array, a new array."""
+    out = np.empty(x.size)
+    for i in range(x.size):
+        out[i] = nan_to_num_scalar(x[i])
+    return out
+
+
+def nan_to_num(x: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(x)`` of a float64 array (a new array: NaN to 0, infinities to the
+    largest floats), the same values in one compiled pass (numpy's costs ~20 us a call)."""
+    x = np.asarray(x, dtype=float)
+    return _nan_to_num_flat(x.ravel()).reshape(x.shape)
 
 
 def nan_to_zero(x: np.ndarray) -> np.ndarray:

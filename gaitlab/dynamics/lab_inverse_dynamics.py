@@ -37,7 +37,13 @@ from numba import njit
 
 from gaitlab.capture.model import ForcePlate
 from gaitlab.dynamics._signal import median_of_finite, resample, runs
-from gaitlab.dynamics.body_motion import BodyMotion, cross, float_tuple, nan_to_num_scalar
+from gaitlab.dynamics.body_motion import (
+    BodyMotion,
+    cross,
+    float_tuple,
+    nan_to_num,
+    nan_to_num_scalar,
+)
 from gaitlab.dynamics.newton_euler import JointLoads, inverse_dynamics
 from gaitlab.dynamics.support import SIDES
 from gaitlab.dynamics.wrench import GroundReaction
@@ -192,7 +198,7 @@ def resample_plate(
     fr = np.where(on[:, None], fr, np.where(np.isfinite(fr), 0.0, np.nan))
     mr = np.where(on[:, None], mr, np.where(np.isfinite(mr), 0.0, np.nan))
     z = _surface_z(plate)
-    gr = GroundReaction.from_wrench("", "", np.nan_to_num(fr), np.nan_to_num(mr), point, z,
+    gr = GroundReaction.from_wrench("", "", nan_to_num(fr), nan_to_num(mr), point, z,
                                     min_force_n=plate.threshold_n)
     cop_k = np.where(on[:, None], gr.cop, np.nan)
     return ResampledPlate(plate.name, plate.foot, fr, mr, np.broadcast_to(point, fr.shape).copy(),
@@ -339,9 +345,9 @@ def plates_to_feet(
         seg = body.feet[s].segment if s in body.feet else f"foot_{s[0]}"
         with np.errstate(invalid="ignore", divide="ignore"):
             z = np.where(force[s][:, 2] > 0, zsum[s] / force[s][:, 2], 0.0)
-        z = np.nan_to_num(z)
-        gr = GroundReaction.from_wrench(s, seg, np.nan_to_num(force[s]),
-                                        np.nan_to_num(moment[s]), origin, z)
+        z = nan_to_num(z)
+        gr = GroundReaction.from_wrench(s, seg, nan_to_num(force[s]),
+                                        nan_to_num(moment[s]), origin, z)
         unknown = ~np.isfinite(force[s]).all(axis=1)
         f = gr.force.copy()
         f[unknown] = np.nan
@@ -458,14 +464,14 @@ def lab_inverse_dynamics(
     loads = inverse_dynamics(body, grf)
     f_rms, f_max, good = _stats(loads.residual_force)
     m_rms, m_max, _ = _stats(loads.residual_moment)
-    total = sum(np.nan_to_num(grf[s].force) for s in SIDES)
+    total = sum(nan_to_num(grf[s].force) for s in SIDES)
     peak = float(np.max(np.linalg.norm(total, axis=1))) if total.size else 0.0
     com = body.centre_of_mass()
     com_h = float(np.nanmean(com[:, 2])) if np.isfinite(com).any() else 1.0
     if not good.all():
         notes.append(f"{int((~good).sum())} frame(s) without plate or kinematic data are "
                      "left out of the residual statistics")
-    contact = {s: np.nan_to_num(grf[s].force[:, 2]) > 0 for s in SIDES}
+    contact = {s: nan_to_num(grf[s].force[:, 2]) > 0 for s in SIDES}
     return LabIDResult(
         loads=loads,
         grf=grf,
