@@ -45,6 +45,7 @@ from gaitlab.dynamics import (
     walking_speed,
 )
 from gaitlab.dynamics._signal import finite_rows, median_of_finite, runs
+from gaitlab.dynamics.body_motion import nan_to_num
 from gaitlab.dynamics.lab_inverse_dynamics import plate_contacts, residual_checks
 from gaitlab.dynamics.support import SIDES, contact_timing_error
 from gaitlab.dynamics.validity import ValidityCheck
@@ -120,7 +121,7 @@ def every_contact_measured(support: SupportPhases, measured_force: dict[str, np.
                            ) -> bool:
     """True when each kinematic contact of each foot stands on a loaded plate."""
     for s in SIDES:
-        fz = np.nan_to_num(measured_force[s][:, 2])
+        fz = nan_to_num(measured_force[s][:, 2])
         for a, b in zip(*runs(support.contact[s]), strict=True):
             if np.mean(fz[a:b] > _LOADED_N) < _MEASURED_SHARE:
                 return False
@@ -228,7 +229,7 @@ def _estimate_checks(loads: JointLoads, estimate: GrfEstimate, body: BodyMotion)
     good = np.isfinite(f).all(axis=1) & np.isfinite(m).all(axis=1)
     if not good.any():
         return ()
-    total = sum(np.nan_to_num(estimate.force(s)) for s in SIDES)
+    total = sum(nan_to_num(estimate.force(s)) for s in SIDES)
     peak = float(np.max(np.linalg.norm(total, axis=1)))
     com = body.centre_of_mass()
     com_h = float(np.nanmean(com[:, 2]) - estimate.support.floor_z)

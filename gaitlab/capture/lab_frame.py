@@ -144,13 +144,22 @@ def _nanpercentile(a: np.ndarray, q: float) -> np.ndarray:
     interpolation (``_lerp``: ``a + (b - a) t``, or ``b - (b - a)(1 - t)`` for
     ``t >= 0.5``).  Columns with fewer than two finite values take numpy's path.
     """
+    return _nanpercentiles(a, (q,))[0]
+
+
+def _nanpercentiles(a: np.ndarray, qs: tuple[float, ...]) -> list[np.ndarray]:
+    """:func:`_nanpercentile` of ``a`` at each of ``qs``, from one sort."""
     a = np.asarray(a, dtype=float)
     if a.ndim != 2 or a.shape[0] < 2 or a.shape[1] == 0:
-        return _quiet(np.nanpercentile, a, q, axis=0)
-    out, count = K.percentile_columns(np.sort(a, axis=0), float(q))
-    for j in np.flatnonzero(count < 2):
-        out[j] = _quiet(np.nanpercentile, a[:, j], q)
-    return out
+        return [_quiet(np.nanpercentile, a, q, axis=0) for q in qs]
+    srt = np.sort(a, axis=0)
+    outs = []
+    for q in qs:
+        out, count = K.percentile_columns(srt, float(q))
+        for j in np.flatnonzero(count < 2):
+            out[j] = _quiet(np.nanpercentile, a[:, j], q)
+        outs.append(out)
+    return outs
 
 
 def _signed(axis: int, sign: float) -> str:
@@ -327,7 +336,8 @@ class _Motion:
         spread = K.spread(pos, self.use)  # nanmax - nanmin of ``used`` over its markers
         self.spread_p10 = K.nan_to_num(_nanpercentile(spread, 10))  # np.nan_to_num
         # (the body's path is finite: numpy's percentile, without its ~0.1 ms a call)
-        self.travel = _nanpercentile(self.body, 98) - _nanpercentile(self.body, 2)
+        hi, lo = _nanpercentiles(self.body, (98, 2))
+        self.travel = hi - lo
         self.heights = _nanmedian(pos, axis=0)  # (m, 3) per-marker medians
 
     def relative(self, idx: np.ndarray) -> np.ndarray:
@@ -487,8 +497,7 @@ def _belt_speed(motion: _Motion, feet: np.ndarray, up: np.ndarray,
     if vel.shape[0] == 0:
         return None
     h = motion.pos[:-1, feet, :] @ up
-    lo = _nanpercentile(h, 5)
-    hi = _nanpercentile(h, 95)
+    lo, hi = _nanpercentiles(h, (5, 95))
     stance = (h <= lo + 0.25 * (hi - lo)) & (np.abs(vel @ up) < 0.25)
     v = (vel @ forward)[stance]
     v = v[np.isfinite(v)]
