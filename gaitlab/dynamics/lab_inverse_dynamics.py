@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from gaitlab.capture.model import ForcePlate
-from gaitlab.dynamics._signal import median_of_finite, resample, runs
+from gaitlab.dynamics._signal import finite_rows, median_of_finite, resample, runs
 from gaitlab.dynamics.body_motion import (
     BodyMotion,
     cross,
@@ -201,8 +201,9 @@ def resample_plate(
     gr = GroundReaction.from_wrench("", "", nan_to_num(fr), nan_to_num(mr), point, z,
                                     min_force_n=plate.threshold_n)
     cop_k = np.where(on[:, None], gr.cop, np.nan)
-    return ResampledPlate(plate.name, plate.foot, fr, mr, np.broadcast_to(point, fr.shape).copy(),
-                          on, z, cop_k)
+    points = np.empty(fr.shape)
+    points[...] = point  # np.broadcast_to(point, fr.shape).copy()
+    return ResampledPlate(plate.name, plate.foot, fr, mr, points, on, z, cop_k)
 
 
 def _plate_wrench_numpy(f, cop, free, point, threshold_n):
@@ -311,7 +312,7 @@ def plates_to_feet(
     zsum = {s: np.zeros(n) for s in SIDES}
     assignments = []
     for rp in res:
-        nan = ~np.isfinite(rp.force).all(axis=1)
+        nan = ~finite_rows(rp.force)  # ~np.isfinite(rp.force).all(axis=1)
         for s0, e0 in zip(*runs(rp.loaded), strict=True):  # loaded stretches, a few per plate
             sl = slice(s0, e0)
             t0, t1 = float(times[s0]), float(times[e0 - 1])
@@ -348,7 +349,7 @@ def plates_to_feet(
         z = nan_to_num(z)
         gr = GroundReaction.from_wrench(s, seg, nan_to_num(force[s]),
                                         nan_to_num(moment[s]), origin, z)
-        unknown = ~np.isfinite(force[s]).all(axis=1)
+        unknown = ~finite_rows(force[s])  # ~np.isfinite(force[s]).all(axis=1)
         f = gr.force.copy()
         f[unknown] = np.nan
         unloaded = ~gr.cop_defined & ~unknown & (np.abs(f).sum(axis=1) == 0)
@@ -396,7 +397,7 @@ def plate_contacts(
 
 
 def _stats(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    good = np.isfinite(x).all(axis=1)
+    good = finite_rows(x)  # np.isfinite(x).all(axis=1)
     if not good.any():
         nan = np.full(3, np.nan)
         return nan, nan, good

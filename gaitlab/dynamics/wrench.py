@@ -75,11 +75,10 @@ class GroundReaction:
         if f.ndim != 2 or f.shape[1] != 3:
             return cls._from_wrench_numpy(side, segment, f, m, point, floor_z,
                                           fallback_point, min_force_n)
-        pt = np.broadcast_to(np.asarray(point, float), f.shape)
-        z0 = np.broadcast_to(np.asarray(floor_z, float), (n,))
-        fb = pt if fallback_point is None else np.broadcast_to(
-            np.asarray(fallback_point, float), f.shape)
-        cop, free, defined = _reduce_wrench(f, np.broadcast_to(m, f.shape), pt, z0, fb,
+        pt = _full(point, f.shape)
+        z0 = _full(floor_z, (n,))
+        fb = pt if fallback_point is None else _full(fallback_point, f.shape)
+        cop, free, defined = _reduce_wrench(f, _full(m, f.shape), pt, z0, fb,
                                             float(min_force_n))
         return cls(side, segment, f, cop, free, defined)
 
@@ -107,6 +106,18 @@ class GroundReaction:
         f = nan_to_zero(self.force)
         r = nan_to_zero(self.cop - point)
         return cross(r, f) + nan_to_zero(self.free_moment)
+
+
+def _full(x, shape: tuple[int, ...]) -> np.ndarray:
+    """``x`` as a float array of ``shape``: itself when it has that shape, else the values
+    of ``np.broadcast_to(x, shape)`` in a new array (broadcast_to's view costs ~8 us a
+    call; the compiled reduction reads the same values either way)."""
+    x = np.asarray(x, float)
+    if x.shape == shape:
+        return x
+    out = np.empty(shape)
+    out[...] = x
+    return out
 
 
 def cop_from_wrench(
