@@ -49,6 +49,7 @@ from gaitlab.model.body_model import BodyModel, build_body_model, resolve_subjec
 from gaitlab.model.joint_centres import CentreSet, compute_centres
 from gaitlab.model.markersets import MarkerSet, choose_markerset, load_markerset
 from gaitlab.model.skeleton import OPENSIM_GROUND, TOPOLOGY
+from gaitlab.stacking import stack
 
 if TYPE_CHECKING:
     from gaitlab.analysis.calibration import Calibration
@@ -425,7 +426,7 @@ def _coordinate_derivatives(coords: dict[str, np.ndarray], rate: float
     if not coords:
         return {}, {}
     keys = list(coords)
-    x = np.stack([np.asarray(coords[k], dtype=float) for k in keys], axis=1)
+    x = stack([np.asarray(coords[k], dtype=float) for k in keys], axis=1)
     v = derivatives.derivative(x, rate)
     a = derivatives.derivative(v, rate)
     return ({k: np.ascontiguousarray(v[:, i]) for i, k in enumerate(keys)},
@@ -551,7 +552,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         raise LegsNotReconstructable(source, missing, ms.name)
     # every centre's share of defined frames in one pass (exact: counts of 0s and 1s)
     names_c = list(cs.centres)
-    shares = (np.isfinite(np.stack([cs.centres[k] for k in names_c])).all(axis=2).mean(axis=1)
+    shares = (np.isfinite(stack([cs.centres[k] for k in names_c])).all(axis=2).mean(axis=1)
               if names_c else np.zeros(0))
     for name, frac in zip(names_c, (float(v) for v in shares), strict=True):
         if frac < 1.0:

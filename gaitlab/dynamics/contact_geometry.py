@@ -20,6 +20,7 @@ from numba import njit
 
 from gaitlab.dynamics.body_motion import BodyMotion
 from gaitlab.dynamics.support import SIDES, SupportPhases
+from gaitlab.stacking import stack
 
 __all__ = ["FootSupport", "foot_supports", "REAR_LANDMARKS"]
 
@@ -54,7 +55,7 @@ class FootSupport:
     def local(self, points: np.ndarray) -> np.ndarray:
         """Coordinates ``(n, 2)`` of floor points in the rectangle's (u, v) axes."""
         d = points - self.centre
-        return np.stack([np.einsum("ni,ni->n", d, self.u), np.einsum("ni,ni->n", d, self.v)], 1)
+        return stack([np.einsum("ni,ni->n", d, self.u), np.einsum("ni,ni->n", d, self.v)], 1)
 
     def contains(self, points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
         """Whether each floor point ``(n, 3)`` lies in the rectangle (NaN: False)."""
@@ -92,12 +93,12 @@ def foot_supports(body: BodyMotion, support: SupportPhases) -> dict[str, FootSup
         front = [k for k in foot.points if k.lower() not in REAR_LANDMARKS]
         if rear and front:
             # the rear landmarks first, then the front ones (the long axis' two means)
-            axis_pts = np.stack([np.asarray(foot.points[k], float) for k in rear + front])
+            axis_pts = stack([np.asarray(foot.points[k], float) for k in rear + front])
         else:
             axis_pts = np.zeros((0, n, 3))
         if names:
-            pts = np.stack([np.asarray(foot.points[k], float) for k in names])  # (k, n, 3)
-            on = np.stack([np.asarray(lc[k], dtype=bool) for k in names])
+            pts = stack([np.asarray(foot.points[k], float) for k in names])  # (k, n, 3)
+            on = stack([np.asarray(lc[k], dtype=bool) for k in names])
         else:
             pts = np.zeros((0, n, 3))
             on = np.zeros((0, n), dtype=bool)

@@ -53,6 +53,7 @@ from gaitlab.model.skeleton import (
     euler_zxy,
     rot_z,
 )
+from gaitlab.stacking import stack
 
 __all__ = [
     "PIN_PLANE_MIN_DEG",
@@ -256,7 +257,7 @@ class _Soa:
     def centre(self, name: str) -> np.ndarray:
         if self._centres is None:  # every centre converted in one copy
             names = list(self.cs.centres)
-            self._centres = soa.vectors(np.stack([self.cs.centres[k] for k in names]))
+            self._centres = soa.vectors(stack([self.cs.centres[k] for k in names]))
             self._col = {k: i for i, k in enumerate(names)}
         return self._centres[:, self._col[name]]
 
@@ -284,7 +285,7 @@ class _Soa:
             block = self._centres
             diff = block[:, head] - block[:, tail]
             if refs:
-                diff = np.concatenate([diff, soa.vectors(np.stack(
+                diff = np.concatenate([diff, soa.vectors(stack(
                     [cs.long_refs[s.child] for s in refs]))], axis=1)
             self._long = soa.unit(diff)
             self.long_row = {k: i for i, k in enumerate(names + [s.name for s in refs])}
@@ -296,7 +297,7 @@ class _Soa:
         row: :attr:`right_row`)."""
         if self._right is None:
             segs = list(self.cs.right_refs)
-            self._right = (soa.vectors(np.stack([self.cs.right_refs[s] for s in segs]))
+            self._right = (soa.vectors(stack([self.cs.right_refs[s] for s in segs]))
                            if segs else np.zeros((3, 0, self.cs.n_frames)))
             self.right_row = {s: i for i, s in enumerate(segs)}
         return self._right
@@ -411,7 +412,7 @@ def _solve_group(group, data, structure, rules, child_offsets, arrays, org, pin,
         # 1. several child centres: least-squares fit of all of them (the trunk)
         names = rule[2]
         origin = data.centre(spec0.centre)
-        rel_c = np.stack([data.centre(c) - origin for c in names], axis=1)  # (3, k, n)
+        rel_c = stack([data.centre(c) - origin for c in names], axis=1)  # (3, k, n)
         offsets = np.array([child_offsets[spec0.child][c] for c in names], dtype=float)
         _kernels.trunk_joint(*arrays, long, parents[0], children[0], joints[0], axes[0],
                              rel_c, offsets, long_y)
@@ -502,14 +503,14 @@ class JointAngles:
         # be (a mean or a maximum per limb, one call for all)
         items = list(self.error_m.items())
         try:
-            block = np.stack([v for _, v in items]) if items else None
+            block = stack([v for _, v in items]) if items else None
         except ValueError:  # of unequal lengths
             block = None
         if block is None or block.ndim != 2:
             keys = [k for k, v in items if np.isfinite(v).any()]
             if not keys:
                 return [], np.empty((0, 0))
-            return keys, np.stack([self.error_m[k] for k in keys])
+            return keys, stack([self.error_m[k] for k in keys])
         seen = np.isfinite(block).any(axis=1)
         keys = [k for (k, _), s in zip(items, seen, strict=True) if s]
         if not keys:
@@ -563,12 +564,12 @@ def _local_means(rot: np.ndarray, origin: np.ndarray, points: list[np.ndarray]
     """
     if rot.ndim == 3 and rot.shape[1:] == (3, 3) and origin.ndim == 2:
         # compiled: the same products, sums and divisions as below
-        out = _kernels.local_means(rot, origin, np.stack(points))
+        out = _kernels.local_means(rot, origin, stack(points))
         return list(out)
     if len(points) == 1 or rot.shape[0] * len(points) > 20_000:
         # long trials: the stacked product's broadcasting costs more than the calls
         return [_local_mean(rot, origin, p) for p in points]
-    v = np.einsum("nji,nkj->nki", rot, np.stack(points, axis=1) - origin[:, None, :])
+    v = np.einsum("nji,nkj->nki", rot, stack(points, axis=1) - origin[:, None, :])
     ok = np.isfinite(v).all(axis=2)
     if ok.all():
         return list(v.mean(axis=0))
@@ -597,7 +598,7 @@ def geometry(frames: SegmentFrames, cs: CentreSet) -> tuple[
         if spans:
             # every segment's mean length in one norm and one mean (each row of the
             # stack reduced as its own array would be)
-            d = np.stack([cs.centres[a] - cs.centres[b] for _, a, b in spans])
+            d = stack([cs.centres[a] - cs.centres[b] for _, a, b in spans])
             means = np.nanmean(np.linalg.norm(d, axis=2), axis=1)
             for (child, _, _), v in zip(spans, means, strict=True):
                 lengths[child] = float(v)
@@ -781,12 +782,12 @@ def joint_variables(skel: Skeleton, frames: SegmentFrames, cs: CentreSet) -> np.
     q[:, [col["root.tx"], col["root.ty"], col["root.tz"]]] = cs.pelvis_origin
     pins = [j for j in skel.joints[1:] if j.kind == "pin"]
     if pins:
-        q[:, [col[j.coordinates[0]] for j in pins]] = np.stack(
+        q[:, [col[j.coordinates[0]] for j in pins]] = stack(
             [frames.pin[j.name] for j in pins], axis=1)
     # the root's and every spherical joint's Z-X-Y angles in one pass
     balls = [j for j in skel.joints[1:] if j.kind == "ball"]
     root = _mt(OPENSIM_GROUND)[None] @ cs.pelvis_rotation
-    e = euler_zxy(np.stack([root] + [frames.relative[j.name] for j in balls], axis=1))
+    e = euler_zxy(stack([root] + [frames.relative[j.name] for j in balls], axis=1))
     cols = [col[c] for c in ("root.rz", "root.rx", "root.ry")] + [
         col[c] for j in balls for c in j.coordinates[:3]]
     q[:, cols] = e.reshape(n, -1)

@@ -15,6 +15,7 @@ import numpy as np
 from gaitlab.kinematics import derivatives
 from gaitlab.kinematics.filtering import lowpass
 from gaitlab.model.body_model import BodyModel
+from gaitlab.stacking import stack
 
 __all__ = ["segment_derivatives"]
 
@@ -43,10 +44,10 @@ def segment_derivatives(body: BodyModel, rots: dict[str, np.ndarray],
     for start in range(0, len(segs), per):
         group = segs[start:start + per]
         names = [sm.name for sm in group]
-        stacked = np.stack([rots[k] for k in names], axis=1)  # (n, k, 3, 3)
+        stacked = stack([rots[k] for k in names], axis=1)  # (n, k, 3, 3)
         # every segment's origin + R com_local in one product (the same three-term sums
         # as one einsum per segment)
-        com = np.stack([origins[k] for k in names], axis=1) + np.einsum(
+        com = stack([origins[k] for k in names], axis=1) + np.einsum(
             "nkij,kj->nki", stacked, np.array([sm.com_local for sm in group], dtype=float))
         v, a = derivatives.velocity_acceleration(com, rate)
         w = derivatives.angular_velocity_stacked(stacked, rate)

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitlab.model import _soa as soa
+from gaitlab.stacking import stack
 
 __all__ = [
     "STRUCTURES",
@@ -173,7 +174,7 @@ def euler_zxy(r: np.ndarray) -> np.ndarray:
     b = np.arcsin(np.clip(r[..., 2, 1], -1.0, 1.0))
     a = np.arctan2(-r[..., 0, 1], r[..., 1, 1])
     c = np.arctan2(-r[..., 2, 0], r[..., 2, 2])
-    return np.stack([a, b, c], axis=-1)
+    return stack([a, b, c], axis=a.ndim)  # np.stack(..., axis=-1)
 
 
 def from_euler_zxy(q: np.ndarray) -> np.ndarray:
