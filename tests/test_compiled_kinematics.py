@@ -160,3 +160,23 @@ def test_segment_axes_follow_the_limbs(shared_data: Path, dof: int):
         r = frames.rotation[seg]
         np.testing.assert_allclose(r @ np.swapaxes(r, 1, 2), np.broadcast_to(np.eye(3), r.shape),
                                    atol=1e-12)
+
+
+def test_distances_are_numpys_norm():
+    from gaitlab.kinematics import _kernels as K
+
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 7, 73, 5000):
+        a = rng.normal(size=(n, 3)) * rng.uniform(1e-3, 1e3, size=(n, 1))
+        b = rng.normal(size=(n, 3))
+        if n > 4:
+            a[1, 0] = np.nan
+            b[2, 2] = np.inf
+            a[3] = b[3]
+            a[4, 1] = -0.0
+        want = np.linalg.norm(a - b, axis=1)
+        for fn in (K.distances, K.distances.py_func):
+            got = fn(a, b)
+            assert np.array_equal(got, want, equal_nan=True)
+        assert np.array_equal(K.distances(a[::-1], b[::-1]),
+                              np.linalg.norm(a[::-1] - b[::-1], axis=1), equal_nan=True)

@@ -385,3 +385,18 @@ def local_means(rot, origin, points):  # pragma: no cover - compiled
             out[k, 1] = s1 / c
             out[k, 2] = s2 / c
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def distances(a, b):  # pragma: no cover - compiled
+    """``np.linalg.norm(a - b, axis=1)`` of two ``(n, 3)`` arrays: per row the root of
+    the squared differences added in order (``(d0² + d1²) + d2²``, numpy's reduction
+    of a row of three)."""
+    n = a.shape[0]
+    out = np.empty(n)
+    for t in range(n):
+        d0 = a[t, 0] - b[t, 0]
+        d1 = a[t, 1] - b[t, 1]
+        d2 = a[t, 2] - b[t, 2]
+        out[t] = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2)
+    return out

@@ -763,7 +763,12 @@ def reconstruct(
         if limb in frames.riding and limb != "head":
             continue
         if end in fk and end in cs.centres:
-            err[limb] = np.linalg.norm(fk[end] - cs.centres[end], axis=1)
+            a, b = fk[end], cs.centres[end]
+            if a.shape == b.shape and a.ndim == 2 and a.shape[1] == 3:
+                # np.linalg.norm(a - b, axis=1), compiled
+                err[limb] = _kernels.distances(np.asarray(a, float), np.asarray(b, float))
+            else:
+                err[limb] = np.linalg.norm(a - b, axis=1)
 
     coords = opensim_coordinates(skel, q, frames)
     t = time if time is not None else np.arange(n) / cs.rate_hz

@@ -24,6 +24,7 @@ origin (its proximal joint centre; the pelvis: midway between the ASIS).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -214,6 +215,13 @@ def _limb(kind: str, length: float, subject: Subject, down: bool = True):
     return p, com, _ours(p.inertia_com, _M_DOWN)
 
 
+def _length(v: np.ndarray) -> float:
+    """``float(np.linalg.norm(v))`` of a vector, the same value by numpy's own steps (the
+    raveled vector's dot product with itself, its square root) without its dispatch."""
+    x = np.asarray(v, dtype=float).ravel(order="K")
+    return math.sqrt(float(x.dot(x)))
+
+
 def build_body_model(skeleton: Skeleton, subject: Subject,
                      heel_local: dict[str, np.ndarray] | None = None) -> BodyModel:
     """Segment masses, CoM and inertias for every segment of ``skeleton``.
@@ -243,7 +251,7 @@ def build_body_model(skeleton: Skeleton, subject: Subject,
             hips = [own[k] for k in ("hip_r", "hip_l") if k in own]
             if lumbar is not None and len(hips) == 2:
                 midhip = 0.5 * (hips[0] + hips[1])
-                length = float(np.linalg.norm(lumbar - midhip))
+                length = _length(lumbar - midhip)
                 axis_top = lumbar
                 axis = (midhip - lumbar) / length
             else:
@@ -254,7 +262,7 @@ def build_body_model(skeleton: Skeleton, subject: Subject,
             inertia = _ours(p.inertia_com, _M_DOWN)
             source, frac = p.source, p.mass_fraction
         elif name == "trunk":
-            length = float(np.linalg.norm(own["neck"])) if "neck" in own else float("nan")
+            length = _length(own["neck"]) if "neck" in own else float("nan")
             if not np.isfinite(length):
                 length, src = ref_len("upper_trunk") + ref_len("middle_trunk"), "stature"
             lu = anth.reference_length_m("upper_trunk", g)
@@ -285,8 +293,8 @@ def build_body_model(skeleton: Skeleton, subject: Subject,
             # from the top of the head towards the neck centre.
             length, src = ref_len("head_cervicale"), "stature"
             top = own.get("head_top")
-            if top is not None and np.isfinite(top).all() and np.linalg.norm(top) > 0.05:
-                axis = -top / float(np.linalg.norm(top))
+            if top is not None and np.isfinite(top).all() and _length(top) > 0.05:
+                axis = -top / _length(top)
                 src = "stature (axis from the markers)"
             else:
                 top, axis = np.array([0.0, length, 0.0]), np.array([0.0, -1.0, 0.0])
@@ -299,10 +307,10 @@ def build_body_model(skeleton: Skeleton, subject: Subject,
             toe = own.get(toe_name)
             heel = heel_local.get(name)
             if toe is not None and heel is not None:
-                length = float(np.linalg.norm(toe - heel))
+                length = _length(toe - heel)
                 start, axis = heel, (toe - heel) / length
             elif toe is not None:
-                length = float(np.linalg.norm(toe))
+                length = _length(toe)
                 start, axis = np.zeros(3), toe / length
                 notes.append(f"{name}: no heel marker, the foot runs from the ankle centre "
                              "to the toe centre")
@@ -322,7 +330,7 @@ def build_body_model(skeleton: Skeleton, subject: Subject,
             end_name = f"{end}_{name[-1]}" if end else None
             vec = own.get(end_name) if end_name else None
             if vec is not None and np.isfinite(vec).all() and name not in riding:
-                length = float(np.linalg.norm(vec))
+                length = _length(vec)
             else:
                 length, src = ref_len(kind), "stature"
             p, com, inertia = _limb(kind, length, subject)
