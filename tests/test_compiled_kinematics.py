@@ -180,3 +180,19 @@ def test_distances_are_numpys_norm():
             assert np.array_equal(got, want, equal_nan=True)
         assert np.array_equal(K.distances(a[::-1], b[::-1]),
                               np.linalg.norm(a[::-1] - b[::-1], axis=1), equal_nan=True)
+
+
+def test_derivative_is_numpys_gradient():
+    from gaitlab.kinematics.derivatives import derivative
+
+    rng = np.random.default_rng(9)
+    for shape in ((2,), (3, 3), (73, 3), (73, 3, 3), (151, 4, 3, 3)):
+        x = rng.normal(size=shape) * 10 ** rng.uniform(-3, 3)
+        x.flat[rng.integers(x.size)] = np.nan
+        for rate in (100.0, 60.0, 120.0, 1000.0 / 3.0, np.float64(600.0)):
+            for a in (x, x[::-1], np.asfortranarray(x)):
+                want = np.gradient(a, 1.0 / rate, axis=0)
+                got = derivative(a, rate)
+                assert got.shape == want.shape and got.dtype == want.dtype
+                assert np.array_equal(got, want, equal_nan=True)
+    assert np.isnan(derivative(np.zeros((1, 3)), 100.0)).all()

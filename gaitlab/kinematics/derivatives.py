@@ -28,7 +28,15 @@ def derivative(x: np.ndarray, rate_hz: float) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if x.shape[0] < 2:
         return np.full_like(x, np.nan)
-    return np.gradient(x, 1.0 / rate_hz, axis=0)
+    # np.gradient(x, 1.0 / rate_hz, axis=0), its operations for a uniform spacing (the
+    # central differences over twice the spacing, one-sided ones at the ends) without
+    # its argument handling (~15 us a call)
+    dx = 1.0 / rate_hz
+    out = np.empty_like(x)
+    out[1:-1] = (x[2:] - x[:-2]) / (2.0 * dx)
+    out[0] = (x[1] - x[0]) / dx
+    out[-1] = (x[-1] - x[-2]) / dx
+    return out
 
 
 def velocity_acceleration(x: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
