@@ -107,16 +107,28 @@ def fill_gaps(
     # which samples each marker has, for all markers in one pass (a marker met again
     # after its gaps were filled is looked at afresh)
     seen_all = np.all(np.isfinite(pos), axis=2)
+    # each marker's count of seen samples, for all markers in one pass: "never seen" and
+    # "always seen" (the usual case) without two reductions per marker
+    counts = np.count_nonzero(seen_all, axis=0).tolist()
     looked: set[int] = set()
     for label in wanted:
         j = markers.index(label)
-        seen = seen_all[:, j] if j not in looked else np.all(np.isfinite(pos[:, j, :]), axis=1)
-        looked.add(j)
-        if not seen.any():
-            never.append(label)
-            continue
-        if seen.all():
-            continue
+        if j not in looked:
+            looked.add(j)
+            count = counts[j]
+            if count == 0:  # not seen.any()
+                never.append(label)
+                continue
+            if count == n:  # seen.all()
+                continue
+            seen = seen_all[:, j]
+        else:
+            seen = np.all(np.isfinite(pos[:, j, :]), axis=1)
+            if not seen.any():
+                never.append(label)
+                continue
+            if seen.all():
+                continue
         fill_idx: list[np.ndarray] = []
         for a, b in finite_runs(~seen):
             length = b - a
