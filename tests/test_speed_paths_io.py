@@ -108,3 +108,13 @@ def test_atomic_writes_leave_complete_files_only(tmp_path):
         W.atomic_write_text(tmp_path / "d.txt", "\ud800")
     assert sorted(os.listdir(tmp_path)) == ["b.txt", "new"]
     assert os.listdir(tmp_path / "new") == ["a.txt"]
+
+
+def test_clean_labels_unique_and_repeated():
+    from gaitlab.io.labels import clean_labels
+
+    assert clean_labels(["S:A", " B ", ""]) == (("A", "B", "POINT3"), [])
+    labels, warns = clean_labels(["S:A", " B ", "", "A", "POINT3", "A"])
+    assert labels == ("A", "B", "POINT3", "A#2", "POINT3#2", "A#3")
+    assert len(warns) == 2 and "'A' appears 3 times" in warns[0]
+    assert clean_labels([]) == ((), [])

@@ -21,6 +21,8 @@ def clean_labels(raw_labels: list[str] | tuple[str, ...]) -> tuple[tuple[str, ..
         if ":" in label:
             label = label.rsplit(":", 1)[1].strip()
         stripped.append(label or f"POINT{i + 1}")
+    if len(set(stripped)) == len(stripped):
+        return tuple(stripped), []  # no label repeated (the usual case): kept as they are
     counts = Counter(stripped)
     seen: Counter[str] = Counter()
     taken = set(stripped)
