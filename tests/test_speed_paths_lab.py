@@ -176,3 +176,24 @@ def test_medians_means_and_fractions_equal_numpy(seed, quiet):
             assert _same(f(np.ascontiguousarray(a)), np.nanmean(a, axis=0))
         for f in (K.finite_fraction, K.finite_fraction.py_func):
             assert _same(f(p[..., 0]), np.mean(np.isfinite(p[..., 0]), axis=0))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_median_group_offset_equals_numpy(seed, quiet):
+    rng = np.random.default_rng(300 + seed)
+    for trial in range(15):
+        n, k = int(rng.integers(1, 150)), int(rng.integers(2, 15))
+        p = _positions(rng, n, k, gaps=0.3 if trial % 2 else 0.05)
+        if trial % 4 == 0:
+            p[:, 0, :] = np.nan
+        if trial % 5 == 0:
+            p[: n // 2] = 0.0
+        ia = np.array(sorted(rng.choice(k, int(rng.integers(1, k)), replace=False)),
+                      dtype=np.int64)
+        ib = np.array(sorted(rng.choice(k, int(rng.integers(1, k)), replace=False)),
+                      dtype=np.int64)
+        want = np.nanmedian(np.nanmean(p[:, ia, :], axis=1) - np.nanmean(p[:, ib, :], axis=1),
+                            axis=0)
+        for f in (K.median_group_offset, K.median_group_offset.py_func):
+            assert _same(f(p, ia, ib), want)
+        assert _same(LF._median_group_offset(p, list(ia), list(ib)), want)

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["median_lanes", "percentile_columns", "group_mean", "marker_std_max", "median_middle",
-           "nan_to_num", "column_nanmean", "finite_fraction"]
+           "nan_to_num", "column_nanmean", "finite_fraction", "median_group_offset"]
 
 _BIG = float(np.finfo(float).max)
 
@@ -327,4 +327,35 @@ def finite_fraction(a):  # pragma: no cover - compiled
             if np.isfinite(a[t, j]):
                 c += 1
         out[j] = c / n
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def median_group_offset(pos, ia, ib):  # pragma: no cover - compiled
+    """``np.nanmedian(group_mean(pos, ia) - group_mean(pos, ib), axis=0)``: per frame
+    the two groups' means (:func:`group_mean`'s sums), their difference, and per axis
+    the median of the non-NaN differences over the frames (:func:`median_lanes`' rule
+    on them sorted); NaN for an axis without one."""
+    a = group_mean(pos, ia)
+    b = group_mean(pos, ib)
+    n = a.shape[0]
+    out = np.empty(3)
+    buf = np.empty(n)
+    for i in range(3):
+        c = 0
+        for t in range(n):
+            v = a[t, i] - b[t, i]
+            if not np.isnan(v):
+                buf[c] = v
+                c += 1
+        if c == 0:
+            out[i] = np.nan
+            continue
+        s = np.sort(buf[:c])
+        lo = s[(c - 1) // 2]
+        hi = s[c // 2]
+        if c % 2 == 1:
+            out[i] = lo + 0.0
+        else:
+            out[i] = (lo + hi) / 2 + 0.0
     return out

@@ -223,6 +223,15 @@ def _median_offset(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return _nanmedian(a - b, axis=0)
 
 
+def _median_group_offset(pos: np.ndarray, front: list[int], back: list[int]) -> np.ndarray:
+    """``_median_offset(_group_mean(pos, front), _group_mean(pos, back))``: the median
+    over frames of the offset between two marker groups' means, in one compiled pass."""
+    if not front or not back or pos.shape[0] == 0:
+        return _median_offset(_group_mean(pos, front), _group_mean(pos, back))
+    return K.median_group_offset(pos, np.asarray(front, dtype=np.int64),
+                                 np.asarray(back, dtype=np.int64))
+
+
 # --------------------------------------------------------------------------- plates
 def _plate_up_vector(plates: tuple[ForcePlate, ...]) -> np.ndarray | None:
     """Summed impulse of the loaded samples of all plates, N·s (reaction on the body)."""
@@ -421,7 +430,7 @@ def _facing(motion: _Motion, groups: dict[str, list[int]], horiz: list[int]) -> 
         front, back = groups[f"{name}_front"], groups[f"{name}_back"]
         if not front or not back:
             continue
-        d = _median_offset(_group_mean(motion.pos, front), _group_mean(motion.pos, back))
+        d = _median_group_offset(motion.pos, front, back)
         if not np.all(np.isfinite(d)):
             continue
         h = np.zeros(3)
@@ -441,8 +450,7 @@ def _vertical(capture: Capture, motion: _Motion | None,
     notes: list[str] = []
     cues: list[tuple[str, int, float, str]] = []
     if motion is not None and groups["foot"] and groups["upper"]:
-        up_vec = _median_offset(_group_mean(motion.pos, groups["upper"]),
-                                _group_mean(motion.pos, groups["foot"]))
+        up_vec = _median_group_offset(motion.pos, groups["upper"], groups["foot"])
         if np.all(np.isfinite(up_vec)) and np.linalg.norm(up_vec) > 0.2:
             axis, sign, share = _dominant(up_vec)
             if share >= _DOMINANCE:
