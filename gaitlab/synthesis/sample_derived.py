@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gaitlab.errors import ParameterError
-from gaitlab.jobs import Job, Progress
+from gaitlab.jobs import Job, forward
 
 __all__ = ["SampleDerived", "DERIVED", "derive_trial", "derived_readme", "MACHINE_KEYS"]
 
@@ -68,16 +68,6 @@ DERIVED: tuple[SampleDerived, ...] = (
 _METHODS = ("retarget", "interpolate", "resynthesize")
 
 
-def _forward(job: Job[Any], lo: float, hi: float) -> Job[Any]:
-    """Run ``job``, its progress mapped onto ``[lo, hi]``; return its result."""
-    while True:
-        try:
-            p = next(job)
-        except StopIteration as stop:
-            return stop.value
-        yield Progress(lo + (hi - lo) * p.fraction, p.message)
-
-
 def derive_trial(project, spec: SampleDerived, lo: float = 0.0, hi: float = 1.0
                  ) -> Job[dict[str, Any]]:
     """Make ``spec``'s trial in ``project`` (a job); returns what the index lists of it:
@@ -89,7 +79,7 @@ def derive_trial(project, spec: SampleDerived, lo: float = 0.0, hi: float = 1.0
         from gaitlab.synthesis.resynthesis import ResynthesisSettings, resynthesize
 
         settings = ResynthesisSettings(**spec.parameters)
-        rec, _resyn = yield from _forward(
+        rec, _resyn = yield from forward(
             resynthesize(project, parent, settings, name=spec.name), lo, hi)
         report = _strip_machine_numbers(project, rec)
         numbers = {k: report.get(k) for k in (
@@ -105,7 +95,7 @@ def derive_trial(project, spec: SampleDerived, lo: float = 0.0, hi: float = 1.0
             kw["retargeting"] = RetargetParameters(**spec.parameters)
         else:
             kw["interpolation"] = InterpolationParameters(**spec.parameters)
-        made = yield from _forward(create_derived_trial(project, parent, name=spec.name,
+        made = yield from forward(create_derived_trial(project, parent, name=spec.name,
                                                         **kw), lo, hi)
         rec = made.record
         numbers = {"validity": made.dynamics.validity.verdict,
