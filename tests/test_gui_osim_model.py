@@ -57,6 +57,7 @@ def test_an_analysis_in_the_models_joint_definitions(window, walk_project, share
     model = str(shared_data / MODEL)
     panel.set_settings(osim_model=model, static=_static(window))
     assert panel.osim_model.currentData() == model
+    assert panel.osim_model.currentText() == "subject01_simbody.osim"  # the path: tooltip
     worker = window.analyse()
     qtbot.waitUntil(lambda: not worker.is_running, timeout=60_000)
     assert any("OpenSim model" in m for _f, m in panel.progress_log)

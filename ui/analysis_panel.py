@@ -19,6 +19,7 @@ component), the residuals and the validity checks, with their verdicts.
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from typing import Any
 
 from PySide6.QtCore import Qt, Signal
@@ -319,17 +320,20 @@ class AnalysisPanel(QWidget, ShowsJob):
             self._select(self.dof, int(s.get("dof") or 38))
             self.cutoff.setValue(float(s.get("cutoff_hz") or 0.0))
             self._select(self.distribution, s.get("distribution"))
-            self._select(self.osim_model, s.get("osim_model"), add=True)
+            self._select(self.osim_model, s.get("osim_model"), add=True, short=True)
         finally:
             for w in self._fields:
                 w.blockSignals(False)
 
     @staticmethod
-    def _select(box: QComboBox, value: Any, add: bool = False) -> None:
+    def _select(box: QComboBox, value: Any, add: bool = False, short: bool = False) -> None:
+        """Select ``value`` in ``box``; ``add``: added first when missing (``short``: shown
+        by its file name, the whole path in the item's tooltip)."""
         i = box.findData(value)
         if i < 0 and add and value is not None:
-            box.addItem(str(value), value)
+            box.addItem(Path(str(value)).name if short else str(value), value)
             i = box.count() - 1
+            box.setItemData(i, str(value), Qt.ItemDataRole.ToolTipRole)
         box.setCurrentIndex(max(i, 0))
 
     def _remember(self, *_args) -> None:
