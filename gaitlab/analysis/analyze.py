@@ -437,16 +437,16 @@ def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
     return {key: round(float(v), k) for key, v in d.items()}
 
 
-def _in_model_joints(model: OsimModel, settings: AnalysisSettings, raw: Markers,
-                     coords: dict[str, np.ndarray], dyn: DynamicsResult, lo: float,
-                     hi: float) -> Job[tuple[DynamicsResult, dict[str, Any], str]]:
+def _in_model_joints(model: OsimModel, prepared: Markers, coords: dict[str, np.ndarray],
+                     dyn: DynamicsResult, lo: float, hi: float
+                     ) -> Job[tuple[DynamicsResult, dict[str, Any], str]]:
     """The dynamics with the generalized forces in the OpenSim ``model``'s joint
     definitions, the record of it (model.json, summary.json) and its assumption line.
-    The model's markers are prepared as the analysis' own (gaps, filter).  A job: the
-    inverse kinematics' progress mapped onto ``[lo, hi]``."""
+    ``prepared``: the analysis' markers, the model's among them gap-filled and filtered
+    with the analysis' own.  A job: the inverse kinematics' progress mapped onto
+    ``[lo, hi]``."""
     from gaitlab.analysis.model_joints import in_model_joints, model_joints_job
 
-    prepared, _, _ = _prepare(raw, set(model.markers), settings)
     mj = yield from forward(model_joints_job(model, prepared, coords), lo, hi)
     gen = in_model_joints(mj, dyn.loads, dyn.generalized)
     gen_m = (None if dyn.generalized_measured is None
@@ -495,7 +495,6 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     yield Progress(0.02, "markers")
     clock = time_module.perf_counter()
     markers = canonical_markers(capture)
-    raw_markers = markers
     if osim is not None:  # a capture that cannot place the model: refused before the work
         from gaitlab.model.opensim_ik import check_markers
 
@@ -521,7 +520,12 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
 
     yield Progress(0.06, "gaps and filtering")
     clock = time_module.perf_counter()
-    markers, gaps, frep = _prepare(markers, labels_used, settings)
+    if osim is None:
+        markers, gaps, frep = _prepare(markers, labels_used, settings)
+    else:  # the model's markers filled in the same pass (the report: the marker set's)
+        markers, gaps, frep = _prepare(markers, labels_used | set(osim.markers), settings)
+        gaps = replace(gaps, gaps=tuple(g for g in gaps.gaps if g.label in labels_used),
+                       never_seen=tuple(k for k in gaps.never_seen if k in labels_used))
     for g in gaps.filled:
         assumptions.append(f"gap filled by cubic spline: {g.label} frames {g.start}-"
                            f"{g.stop - 1} ({g.duration_s * 1000:.0f} ms)")
@@ -666,7 +670,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
                                           else None), report=report)
         if osim is not None:
             yield Progress(0.8, "the OpenSim model's joints")
-            model_use = yield from _in_model_joints(osim, settings, raw_markers, coords,
+            model_use = yield from _in_model_joints(osim, markers, coords,
                                                     dyn, 0.8, 0.85)
             dyn = model_use[0]
             assumptions.append(model_use[2])
