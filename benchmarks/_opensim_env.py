@@ -106,6 +106,25 @@ def run_opensim(python: Path, task: str, args: dict, timeout_s: float = 900) -> 
     return {"error": f"OpenSim {task} failed (exit {r.returncode}): {tail}"}
 
 
+def run_opensim_ik(python: Path, model: Path, trc: Path, window: tuple[float, float],
+                   result: dict):
+    """OpenSim's IK (``_opensim_worker.py ik``: tool and solver, five repeats) of ``trc``'s
+    ``window`` (s) with ``model``: the worker's JSON and its .mot as a
+    :class:`gaitlab.io.mot_reader.OpenSimTable`; None after printing the failure and the
+    benchmark's own JSON line ``result``."""
+    from gaitlab.io.mot_reader import read_opensim_motion
+
+    with tempfile.TemporaryDirectory() as tmp:
+        o = run_opensim(python, "ik", {"model": str(model), "trc": str(trc),
+                                       "start": window[0], "end": window[1],
+                                       "out_dir": tmp, "repeat": 5})
+        if "error" in o:
+            print(f"\nOpenSim: FAILED ({o['error']}); gaitlab's numbers above only")
+            print(json.dumps(result))
+            return None
+        return o, read_opensim_motion(o["ik_mot"])
+
+
 if __name__ == "__main__":  # python benchmarks/_opensim_env.py: install and report
     exe, how = opensim_python()
     print(exe, how, opensim_version(exe) if exe else "")

@@ -43,7 +43,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
-from _opensim_env import opensim_or_report, opensim_version, run_opensim  # noqa: E402
+from _opensim_env import opensim_or_report, opensim_version, run_opensim_ik  # noqa: E402
 
 TARGET = 200.0
 
@@ -126,14 +126,6 @@ def _cold_start(cache_dir: str | None) -> dict[str, tuple[float, float]] | str:
         return f"failed: {exc}"
 
 
-def _read_mot(path: str) -> dict[str, np.ndarray]:
-    lines = Path(path).read_text().splitlines()
-    head = next(i for i, s in enumerate(lines) if s.strip().lower() == "endheader")
-    cols = lines[head + 1].split()
-    data = np.loadtxt(lines[head + 2:], ndmin=2)
-    return {c: data[:, i] for i, c in enumerate(cols)}
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dof", type=int, choices=(38, 26), default=38)
@@ -187,7 +179,9 @@ def main() -> int:
           f"{C.us(g_read.cpu_s / n)}/frame [{C.us(g_read.wall_s / n)}]")
     print(f"  model rebuilt from the window too (reconstruct(): geometry, skeleton, FK "
           f"error): {C.ms(g_model.cpu_s)} = {C.us(g_model.cpu_s / n)}/frame")
-    ref = _read_mot(str(C.IK_MOT))
+    from gaitlab.io.mot_reader import read_opensim_motion
+
+    ref = read_opensim_motion(C.IK_MOT)
     sanity = [f"{c} {float(np.sqrt(np.mean((coords[c] - ref[c]) ** 2))):.1f} deg"
               for c in ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
               if c in coords and c in ref and len(coords[c]) == len(ref[c])]
@@ -222,15 +216,10 @@ def main() -> int:
     py, how = opensim_or_report(args.no_opensim, result)
     if py is None:
         return 0
-    with tempfile.TemporaryDirectory() as tmp:
-        o = run_opensim(py, "ik", {"model": str(C.MODEL_OSIM), "trc": str(C.WALK_TRC),
-                                   "start": C.WINDOW[0], "end": C.WINDOW[1],
-                                   "out_dir": tmp, "repeat": 5})
-        if "error" in o:
-            print(f"\nOpenSim: FAILED ({o['error']}); gaitlab's numbers above only")
-            print(json.dumps(result))
-            return 0
-        ik = _read_mot(o["ik_mot"])
+    run = run_opensim_ik(py, C.MODEL_OSIM, C.WALK_TRC, C.WINDOW, result)
+    if run is None:
+        return 0
+    o, ik = run
     no = o["frames"]
     print(f"OpenSim {opensim_version(py)} ({how}), {o['markers']} marker tasks, weight "
           f"{o['marker_weight']:g}, {', '.join(o['held_at_zero'])} held at 0:")

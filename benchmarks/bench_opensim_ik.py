@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -38,18 +37,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
-from _opensim_env import opensim_or_report, opensim_version, run_opensim  # noqa: E402
+from _opensim_env import opensim_or_report, opensim_version, run_opensim_ik  # noqa: E402
 
 COMPARED = ("hip_flexion_r", "hip_adduction_r", "knee_angle_r", "ankle_angle_r",
             "hip_flexion_l", "knee_angle_l", "ankle_angle_l")
-
-
-def _read_mot(path: str) -> dict[str, np.ndarray]:
-    lines = Path(path).read_text().splitlines()
-    head = next(i for i, s in enumerate(lines) if s.strip().lower() == "endheader")
-    cols = lines[head + 1].split()
-    data = np.loadtxt(lines[head + 2:], ndmin=2)
-    return {c: data[:, i] for i, c in enumerate(cols)}
 
 
 def main() -> int:
@@ -97,15 +88,10 @@ def main() -> int:
     py, how = opensim_or_report(args.no_opensim, result)
     if py is None:
         return 0
-    with tempfile.TemporaryDirectory() as tmp:
-        o = run_opensim(py, "ik", {"model": str(C.MODEL_OSIM), "trc": str(C.WALK_TRC),
-                                   "start": C.WINDOW[0], "end": C.WINDOW[1],
-                                   "out_dir": tmp, "repeat": 5})
-        if "error" in o:
-            print(f"\nOpenSim: FAILED ({o['error']}); gaitlab's numbers above only")
-            print(json.dumps(result))
-            return 0
-        ik = _read_mot(o["ik_mot"])
+    run = run_opensim_ik(py, C.MODEL_OSIM, C.WALK_TRC, C.WINDOW, result)
+    if run is None:
+        return 0
+    o, ik = run
     no = o["frames"]
     print(f"OpenSim {opensim_version(py)} ({how}), {o['markers']} marker tasks, weight "
           f"{o['marker_weight']:g}, {', '.join(o['held_at_zero'])} held at 0:")
@@ -116,7 +102,7 @@ def main() -> int:
     print(f"  InverseKinematicsTool.run() (reads the TRC, writes the .mot): "
           f"{C.ms(o['tool_cpu_s'])} = {C.us(o['tool_cpu_s'] / no)}/frame")
     diffs = {}
-    if len(ik.get("time", ())) == n:
+    if "time" in ik and ik.n_rows == n:
         for c in COMPARED:
             if c in ik:
                 d = np.degrees(pose.coordinates[c]) - ik[c]
