@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gaitlab.analysis.analyze import AnalysisSettings, analyze
@@ -199,3 +200,63 @@ def test_a_capture_that_cannot_place_the_model_is_refused_before_the_work(shared
     assert "gait-raw.c3d has 0 of the root body pelvis's markers (R.ASIS, L.ASIS, " in text
     assert "LASI" in text  # the capture's own labels, to see the naming difference
     assert [s.message for s in steps] == ["reading", "markers"]
+
+
+def test_model_ik_against_opensim(with_model, shared_data):
+    """model_ik.mot: the model's coordinates from gaitlab's IK, as OpenSim's IK writes
+    them (inDegrees=yes, time and the model's coordinates in its order, angles in
+    degrees, translations m), read back with gaitlab's own reader; against OpenSim's IK
+    of the trial (subject01_walk1_ik.mot, 0.4-1.6 s).  Reached (RMS, degrees; m): pelvis
+    tilt 7.73, list 2.20, rotation 1.23, tx / ty / tz 0.003 / 0.005 / 0.004; hip flexion
+    8.85 / 8.53, adduction 2.24 / 1.78, rotation 4.22 / 4.97, knee 1.95 / 1.50, ankle 1.93
+    / 1.51 (right / left).  The pelvis tilt and the hip flexion are the equal weights'
+    (OpenSim's setup holds the pelvis markers tighter: tests/test_opensim_ik.py)."""
+    got = read_opensim_motion(with_model / "model_ik.mot")
+    ref = read_opensim_motion(_folder(shared_data) / "subject01_walk1_ik.mot")
+    assert got.in_degrees is True and got.columns == ref.columns and got.n_rows == 151
+    text = (with_model / "model_ik.mot").read_text().splitlines()
+    assert text[:5] == ["Coordinates", "version=1", "nRows=151", "nColumns=24",
+                        "inDegrees=yes"]
+    window = (got.time >= 0.4 - 1e-9) & (got.time <= 1.6 + 1e-9)
+    rms = {}
+    for c in ref.columns[1:]:
+        diff = got[c][window] - np.interp(got.time[window], ref.time, ref[c])
+        rms[c] = float(np.sqrt(np.mean(diff ** 2)))
+    limits = {"pelvis_tilt": (7.0, 8.2), "pelvis_list": (1.8, 2.6),
+              "pelvis_rotation": (0.9, 1.6), "pelvis_tx": (0.0, 0.005),
+              "pelvis_ty": (0.0, 0.007), "pelvis_tz": (0.0, 0.005),
+              "hip_flexion_r": (8.2, 9.4), "hip_flexion_l": (8.0, 9.1),
+              "hip_adduction_r": (1.9, 2.6), "hip_adduction_l": (1.4, 2.1),
+              "hip_rotation_r": (3.7, 4.7), "hip_rotation_l": (4.5, 5.5),
+              "knee_angle_r": (1.6, 2.3), "knee_angle_l": (1.2, 1.8),
+              "ankle_angle_r": (1.6, 2.3), "ankle_angle_l": (1.2, 1.8)}
+    for c, (lo, hi) in limits.items():
+        assert lo <= rms[c] <= hi, (c, rms[c])
+    assert rms["mtp_angle_r"] == 0.0  # no marker on the toes: the default, as OpenSim's
+    # joint_angles.mot stays gaitlab's own angles (another pelvis definition)
+    ours = read_opensim_motion(with_model / "joint_angles.mot")
+    assert not np.allclose(ours["hip_flexion_r"], got["hip_flexion_r"], atol=0.5)
+
+
+def test_model_ik_marker_errors(with_model):
+    """summary.json's model_ik: the marker errors per frame summed up as OpenSim reports
+    them (RMS, largest and its marker, m); reached 19.4 mm RMS on average, 74 mm at
+    most, the right acromion the furthest in every frame (the shoulders' markers against
+    a model without arms that move)."""
+    summary = json.loads((with_model / "summary.json").read_text())
+    e = summary["model_ik"]["marker_error"]
+    assert summary["model_ik"]["file"] == "model_ik.mot" and "model_ik.mot" in summary["files"]
+    assert e["frames"] == 151 and e["frames_not_placed"] == 0
+    assert 0.018 < e["rms_m"]["mean"] < 0.021 and e["rms_m"]["mean"] < e["rms_m"]["max"]
+    assert abs(e["rms_m"]["mean"] * 1000
+               - summary["osim_model"]["inverse_kinematics"]["marker_rms_mm"]) < 0.01
+    assert 0.06 < e["max_m"]["mean"] < e["max_m"]["max"] < 0.08
+    assert e["max_m"]["marker"] == "R.Acromium" and 0 <= e["max_m"]["time_s"] <= 2.5
+    assert e["most_often_largest"] == {"marker": "R.Acromium", "frames": 151}
+    assert list(e["worst_markers_rms_m"])[:2] == ["R.Acromium", "L.Acromium"]
+    from gaitlab.cli.commands.analyze import _model_ik_line
+
+    assert _model_ik_line(summary) == (
+        f"  model IK (model_ik.mot): marker error RMS {1000 * e['rms_m']['mean']:.1f} mm "
+        f"(mean over 151 frames), max {1000 * e['max_m']['max']:.1f} mm (R.Acromium at "
+        f"{e['max_m']['time_s']:.3f} s); most often the largest: R.Acromium")

@@ -256,3 +256,31 @@ def test_joint_on_an_unplaced_parent_is_refused(data):
     pelvis = BodyPose("pelvis", np.eye(3)[None], np.zeros((1, 3)), (), np.zeros(1))
     with pytest.raises(ValueError, match="parent pose of pelvis, expected femur_r"):
         locate_joint(model.joint("knee_r"), pelvis, {"knee_angle_r": np.zeros(1)})
+
+
+def test_every_coordinate_of_a_known_pose(data):
+    """model_coordinates: the root joint's coordinates (pelvis_tilt ... pelvis_tz)
+    recovered from the placed pelvis, the others the fit's; markers put where the model
+    puts them at OpenSim's IK solution give that solution back, every coordinate, in the
+    model's order, from the default pose."""
+    from gaitlab.model.opensim_coordinates import is_rotational, model_coordinates
+
+    model, markers, ik = data
+    time = ik.time[::6]
+    q, poses = _opensim_pose(model, ik, time)
+    names = [k for k in model.markers if k in markers.labels]
+    pos = np.stack([poses[model.markers[k].body][0] @ model.markers[k].location
+                    + poses[model.markers[k].body][1] for k in names], axis=1)
+    pose = pose_model(model, Markers(pos, tuple(names), tuple(names), 10.0))
+    got = model_coordinates(model, pose)
+    assert list(got) == list(model.coordinates)
+    for c in model.coordinates:
+        np.testing.assert_allclose(got[c], q[c], atol=1e-5, err_msg=c)
+    assert is_rotational(model, "knee_angle_r") and not is_rotational(model, "pelvis_ty")
+    # a frame where the pelvis is not placed: undefined throughout
+    pos[2, names.index("V.Sacral")] = np.nan
+    pos[2, names.index("R.ASIS")] = np.nan
+    gappy = model_coordinates(model, pose_model(model, Markers(pos, tuple(names),
+                                                               tuple(names), 10.0)))
+    assert np.isnan(gappy["pelvis_tilt"][2]) and np.isnan(gappy["knee_angle_r"][2])
+    assert np.isfinite(gappy["pelvis_tilt"][[0, 1, 3]]).all()

@@ -54,6 +54,7 @@ from gaitlab.stacking import stack
 if TYPE_CHECKING:
     from gaitlab.analysis.calibration import Calibration
     from gaitlab.analysis.dynamics_stage import DynamicsResult
+    from gaitlab.analysis.model_joints import ModelJoints
     from gaitlab.model.opensim_model import OsimModel
 
 __all__ = [
@@ -439,9 +440,10 @@ def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
 
 def _in_model_joints(model: OsimModel, prepared: Markers, coords: dict[str, np.ndarray],
                      dyn: DynamicsResult, lo: float, hi: float
-                     ) -> Job[tuple[DynamicsResult, dict[str, Any], str]]:
+                     ) -> Job[tuple[DynamicsResult, dict[str, Any], str, ModelJoints]]:
     """The dynamics with the generalized forces in the OpenSim ``model``'s joint
-    definitions, the record of it (model.json, summary.json) and its assumption line.
+    definitions, the record of it (model.json, summary.json), its assumption line and
+    the placed model (:class:`~gaitlab.analysis.model_joints.ModelJoints`).
     ``prepared``: the analysis' markers, the model's among them gap-filled and filtered
     with the analysis' own.  A job: the inverse kinematics' progress mapped onto
     ``[lo, hi]``."""
@@ -457,7 +459,7 @@ def _in_model_joints(model: OsimModel, prepared: Markers, coords: dict[str, np.n
             f"definitions of {Path(model.path).name} ({', '.join(mj.columns)}): the model "
             f"placed on {len(mj.pose.markers)} markers by inverse kinematics (RMS "
             f"{ik['marker_rms_mm']} mm), gaitlab's joint loads taken about its joints")
-    return replace(dyn, generalized=gen, generalized_measured=gen_m), record, note
+    return replace(dyn, generalized=gen, generalized_measured=gen_m), record, note, mj
 
 
 # --------------------------------------------------------------------------- the job
@@ -758,6 +760,17 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
                           "Units are S.I. units (second, meters, Newtons, ...)",
                           "Angles are in degrees."])
             files["joint_angles.mot"] = str(mot)
+            if model_use is not None:  # the model's own coordinates, as OpenSim's IK
+                from gaitlab.analysis.model_ik import FILE, ik_motion
+
+                placed, ik_table = ik_motion(model_use[3], coords)
+                files[FILE] = str(write_motion(
+                    out / FILE, time[placed], ik_table, name="Coordinates",
+                    comments=[f"gaitlab {__version__} inverse kinematics of "
+                              f"{Path(model_use[3].model.path).name} on "
+                              f"{Path(source).name}",
+                              "Units are S.I. units (second, meters, Newtons, ...)",
+                              "Angles are in degrees."]))
             if report:
                 atomic_write_text(out / "model.json", json_document(model) + "\n")
                 files["model.json"] = str(out / "model.json")
@@ -774,7 +787,13 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         summary = dynamics_summary(dyn, subject, plate_mass, settings, source, timings,
                                    keep, files)
         if model_use is not None:
+            from gaitlab.analysis.model_ik import marker_error_record
+
             summary["osim_model"] = model_use[1]
+            summary["model_ik"] = {"file": "model_ik.mot" if settings.out_dir is not None
+                                   else None,
+                                   "marker_error": marker_error_record(model_use[3].pose,
+                                                                       time)}
         if settings.out_dir is not None:
             summary["files"] = sorted(set(summary["files"]) | {"summary.json"})
             atomic_write_text(Path(settings.out_dir) / "summary.json",

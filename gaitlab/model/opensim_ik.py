@@ -65,7 +65,9 @@ class ModelPose:
     solved: those the fit solved (the others are the model's defaults); bodies: the
     placed bodies (root and below); markers: the markers fitted; rms_m / max_m ``(n,)``:
     root-mean-square and largest model-to-measured marker distance, m (NaN where the
-    root cannot be placed: fewer than three of its markers seen).
+    root cannot be placed: fewer than three of its markers seen); errors_m ``(n, m)``:
+    each marker's model-to-measured distance, m (NaN where it is unseen, or the root
+    not placed).
     """
 
     root: str
@@ -75,6 +77,7 @@ class ModelPose:
     markers: tuple[str, ...]
     rms_m: np.ndarray
     max_m: np.ndarray
+    errors_m: np.ndarray
 
 
 def _rotation_vectors(v: np.ndarray) -> np.ndarray:
@@ -289,7 +292,7 @@ def pose_model_job(model: OsimModel, markers: Markers,
     return ModelPose(first.root, {c: cat([p.coordinates[c] for p in parts])
                                   for c in first.coordinates}, first.solved, bodies,
                      first.markers, cat([p.rms_m for p in parts]),
-                     cat([p.max_m for p in parts]))
+                     cat([p.max_m for p in parts]), cat([p.errors_m for p in parts]))
 
 
 def _pose_block(model: OsimModel, markers: Markers,
@@ -354,5 +357,6 @@ def _pose_block(model: OsimModel, markers: Markers,
         bodies[b] = BodyPose(b, r, t, tuple(k for k in names if model.markers[k].body == b),
                              rms)
     coords = {c: np.where(bad, np.nan, v) for c, v in q.items()}
+    errors = np.where(seen & ~bad[:, None], dist, np.nan)
     end = (rot[-1].copy(), origin[-1].copy(), qs[-1].copy()) if n else last
-    return ModelPose(root, coords, solved, bodies, names, rms, worst), end
+    return ModelPose(root, coords, solved, bodies, names, rms, worst, errors), end

@@ -4,7 +4,9 @@ Writes model.json and joint_angles.mot (kinematics), support.csv, grf_estimated.
 (+ .xml), inverse_dynamics.sto, inverse_dynamics_measured.sto (with plates or --grf),
 summary.json and the PNG plots grf.png and joint_torques.png (dynamics).  With
 ``--osim MODEL`` the hip, knee and ankle moments are taken in that OpenSim model's
-joint definitions (model.json and summary.json say which joints).
+joint definitions (model.json and summary.json say which joints), and the model's
+coordinates from its inverse kinematics are written as OpenSim's IK writes them
+(model_ik.mot; the marker errors in summary.json and a line here).
 """
 
 from __future__ import annotations
@@ -75,6 +77,18 @@ def _grf_line(summary: dict) -> list[str]:
     return lines
 
 
+def _model_ik_line(summary: dict) -> str | None:
+    """The --osim model's inverse kinematics in one line (marker errors, mm)."""
+    e = (summary.get("model_ik") or {}).get("marker_error") or {}
+    if "rms_m" not in e:
+        return None
+    mx = e["max_m"]
+    return (f"  model IK ({summary['model_ik']['file'] or 'not written'}): marker error "
+            f"RMS {1000 * e['rms_m']['mean']:.1f} mm (mean over {e['frames']} frames), "
+            f"max {1000 * mx['max']:.1f} mm ({mx['marker']} at {mx['time_s']:.3f} s); "
+            f"most often the largest: {e['most_often_largest']['marker']}")
+
+
 def run(args: argparse.Namespace) -> int:
     from gaitlab.analysis.analyze import AnalysisSettings, analyze
     from gaitlab.cli.progress import ProgressBar
@@ -116,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
                 side: c.get("components")
                 for side, c in s["grf_vs_measured"]["per_foot"].items()},
             "timings_s": result.timings_s,
+            **({"model_ik": s["model_ik"]} if "model_ik" in s else {}),
         }))
         return 0
     sub = m["subject"]
@@ -135,6 +150,9 @@ def run(args: argparse.Namespace) -> int:
         print("  support: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in shares.items()))
         for line in _grf_line(s):
             print(line)
+    line = _model_ik_line(s)
+    if line:
+        print(line)
     print(f"  {len(m['assumptions'])} assumptions listed in model.json")
     for path in result.files.values():
         print(f"  wrote {path}")
