@@ -143,7 +143,8 @@ def test_compiled_solver_is_its_python_source(data, pose, monkeypatch):
     few = Markers(markers.positions[60:63], markers.labels, markers.raw_labels,
                   markers.rate_hz)
     compiled = pose_model(model, few)
-    for name in ("_function", "_turn", "_evaluate", "_normal_equations", "_solve_spd"):
+    for name in ("_function", "_turn", "_evaluate", "_try_pose", "_normal_equations",
+                 "_solve_spd"):
         monkeypatch.setattr(_ik_kernel, name, getattr(_ik_kernel, name).py_func)
     monkeypatch.setattr(opensim_ik, "solve_frames", _ik_kernel.solve_frames.py_func)
     source = pose_model(model, few)

@@ -259,6 +259,30 @@ def _solve_spd(a, g, x):
     return True
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _try_pose(rot2, org2, q2, f, rot, org, q, meas, seen, chain, scratch, cost, resids,
+              jacs, cur):
+    """Frame ``f`` at the candidate pose ``rot2``, ``org2``, ``q2``: its residual and
+    Jacobian into the scratch slot ``1 - cur`` of ``resids (2, 3 m)``, ``jacs (2, m, 3,
+    K)`` (slot ``cur``: the frame's current ones), taken when it costs less than
+    ``cost`` -- the frame's pose becomes the candidate and the scratch slot the
+    current one.  Returns ``(cost, cur)`` after the try: the warm start and every
+    Levenberg-Marquardt step try their candidate alike.  ``chain``: the model's arrays
+    of :func:`_evaluate` (``jparent`` to ``nzcount``), ``scratch`` its work arrays
+    (``body_r`` to ``work``), as tuples: a call of more than 30 arguments is a call
+    with ``*args`` to Python, which numba cannot inline; inlined, the helper costs
+    nothing (called, ~5% of the solve)."""
+    other = 1 - cur
+    cost2 = _evaluate(rot2, org2, q2, meas[f], seen[f], *chain, True, *scratch,
+                      resids[other], jacs[other])
+    if cost2 < cost:
+        rot[f] = rot2
+        org[f] = org2
+        q[f] = q2
+        return cost2, other
+    return cost, cur
+
+
 @njit(cache=True, error_model="numpy")
 def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind, avec,
                  acoord, aconst, fkind, fscale, fslope, fint, fspl, sx, sy, sb, sc, sd,
@@ -295,22 +319,25 @@ def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind
     linear = np.zeros((nq, 3))
     dp = np.zeros((nq, 3))
     work = np.empty((6, 3, 3))
-    jac = np.zeros((m, 3, kmax))
-    jac2 = np.zeros((m, 3, kmax))
-    resid = np.empty(3 * m)
-    resid2 = np.empty(3 * m)
+    jacs = np.zeros((2, m, 3, kmax))  # the current and the candidate's (see _try_pose)
+    resids = np.empty((2, 3 * m))
     a = np.empty((npar, npar))
     g = np.empty(npar)
     x = np.empty(npar)
     rot2 = np.empty((3, 3))
     org2 = np.empty(3)
     q2 = np.empty(nq)
+    chain = (jparent, pr, pt, cr, ct, afirst, akind, avec, acoord, aconst, fkind, fscale,
+             fslope, fint, fspl, sx, sy, sb, sc, sd, pcol, qjoint, mbody, mloc, sw, nzcols,
+             nzcount)
+    scratch = (body_r, body_o, jpoint, angular, linear, dp, work)
     for f in range(n):
+        cur = 0
         cost = _evaluate(rot[f], org[f], q[f], meas[f], seen[f], jparent, pr, pt, cr, ct,
                          afirst, akind, avec, acoord, aconst, fkind, fscale, fslope, fint,
                          fspl, sx, sy, sb, sc, sd, pcol, qjoint, mbody, mloc, sw, nzcols,
                          nzcount, True, body_r, body_o, jpoint, angular, linear, dp, work,
-                         resid, jac)
+                         resids[0], jacs[0])
         if f > 0 or warm:
             for i in range(3):
                 for j in range(3):
@@ -321,25 +348,15 @@ def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind
                     q2[c] = q[f, c]
                 else:
                     q2[c] = q[f - 1, c] if f > 0 else prev_q[c]
-            cost2 = _evaluate(rot2, org2, q2, meas[f], seen[f], jparent, pr, pt, cr, ct,
-                              afirst, akind, avec, acoord, aconst, fkind, fscale, fslope,
-                              fint, fspl, sx, sy, sb, sc, sd, pcol, qjoint, mbody, mloc,
-                              sw, nzcols, nzcount, True, body_r, body_o, jpoint, angular,
-                              linear, dp, work, resid2, jac2)
-            if cost2 < cost:
-                rot[f] = rot2
-                org[f] = org2
-                q[f] = q2
-                resid, resid2 = resid2, resid
-                jac, jac2 = jac2, jac
-                cost = cost2
+            cost, cur = _try_pose(rot2, org2, q2, f, rot, org, q, meas, seen, chain,
+                                  scratch, cost, resids, jacs, cur)
         damping = 1e-3
         done = 0
         for it in range(iterations):
             done = it + 1
-            _normal_equations(jac, resid, nzcols, nzcount, damping, a, g)
+            _normal_equations(jacs[cur], resids[cur], nzcols, nzcount, damping, a, g)
             if not _solve_spd(a, g, x):
-                _normal_equations(jac, resid, nzcols, nzcount, damping, a, g)
+                _normal_equations(jacs[cur], resids[cur], nzcols, nzcount, damping, a, g)
                 x[:] = -np.linalg.solve(a, g)
             # the stepped pose: the root turned by the rotation vector x[:3], shifted
             angle = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
@@ -352,18 +369,10 @@ def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind
                 org2[i] = org[f, i] + x[3 + i]
             for c in range(nq):
                 q2[c] = q[f, c] + x[qparam[c]] if qparam[c] >= 0 else q[f, c]
-            cost2 = _evaluate(rot2, org2, q2, meas[f], seen[f], jparent, pr, pt, cr, ct,
-                              afirst, akind, avec, acoord, aconst, fkind, fscale, fslope,
-                              fint, fspl, sx, sy, sb, sc, sd, pcol, qjoint, mbody, mloc,
-                              sw, nzcols, nzcount, True, body_r, body_o, jpoint, angular,
-                              linear, dp, work, resid2, jac2)
-            if cost2 < cost:
-                rot[f] = rot2
-                org[f] = org2
-                q[f] = q2
-                resid, resid2 = resid2, resid
-                jac, jac2 = jac2, jac
-                cost = cost2
+            was = cur
+            cost, cur = _try_pose(rot2, org2, q2, f, rot, org, q, meas, seen, chain,
+                                  scratch, cost, resids, jacs, cur)
+            if cur != was:
                 damping = max(damping / 3.0, 1e-9)
             else:
                 damping = damping * 4.0
@@ -372,5 +381,5 @@ def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind
                 largest = max(largest, abs(x[i]))
             if largest < tolerance:
                 break
-        resid_out[f] = resid
+        resid_out[f] = resids[cur]
         iters_out[f] = done
