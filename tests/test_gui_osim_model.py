@@ -107,3 +107,41 @@ def test_an_unreadable_model_fails_in_the_panel_naming_the_file(window, walk_pro
     assert "Traceback" not in panel.status.text()
     assert window.project.analyses(view.trial_id) == []
     assert panel.run_button.isEnabled()
+
+
+def test_an_ik_task_set_next_to_the_model(window, walk_project, shared_data, tmp_path,
+                                          qtbot):
+    """The "IK task set" row: a task set chosen with the model weighs its inverse
+    kinematics; the stored analysis names it by content (its key: another analysis than
+    the model's alone), and reopening the trial shows it again.  Without a model it is
+    not handed over (a task set weighs nothing then)."""
+    tasks = tmp_path / "subject01_Setup_IK.xml"
+    tasks.write_text("<OpenSimDocument><InverseKinematicsTool><IKTaskSet><objects>"
+                     + "".join(f"<IKMarkerTask name='{k}'><apply>true</apply><weight>10"
+                               "</weight></IKMarkerTask>"
+                               for k in ("R.ASIS", "L.ASIS", "V.Sacral"))
+                     + "</objects></IKTaskSet></InverseKinematicsTool></OpenSimDocument>")
+    window.open_project(walk_project)
+    view = window.open_trial("subject01_walk1")
+    panel = window.analysis
+    assert panel.ik_tasks.currentData() is None and panel.ik_browse.isEnabled()
+    panel.set_settings(ik_tasks=str(tasks))
+    assert panel.settings()["ik_tasks"] is None  # no model chosen
+    model = str(shared_data / MODEL)
+    panel.set_settings(osim_model=model, static=_static(window))
+    assert panel.settings()["ik_tasks"] == str(tasks)
+    assert panel.ik_tasks.currentText() == "subject01_Setup_IK.xml"
+    worker = window.analyse()
+    qtbot.waitUntil(lambda: not worker.is_running, timeout=60_000)
+    (rec,) = window.project.analyses(view.trial_id)
+    assert rec.status == "complete", panel.status.text()
+    stored = rec.settings["ik_tasks"]
+    assert stored["path"] == str(tasks) and len(stored["sha256"]) == 64
+    ik = json.loads((rec.result_dir / "model.json").read_text())["osim_model"][
+        "inverse_kinematics"]
+    assert ik["ik_tasks"]["markers"] == {"R.ASIS": 10.0, "L.ASIS": 10.0, "V.Sacral": 10.0}
+    assert (rec.result_dir / "model_ik.mot").is_file()
+    window.open_project(walk_project)
+    window.open_trial("subject01_walk1")
+    assert window.analysis.ik_tasks.currentData() == str(tasks)
+    assert window.analysis.osim_model.currentData() == model

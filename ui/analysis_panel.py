@@ -58,7 +58,7 @@ log = logging.getLogger(__name__)
 DEFAULT_SETTINGS: dict[str, Any] = {
     "mass_kg": None, "height_m": None, "gender": None, "markerset": None,
     "static": None, "dof": 38, "cutoff_hz": 6.0, "distribution": None,
-    "osim_model": None,
+    "osim_model": None, "ik_tasks": None,
 }
 VERDICT_COLOURS = {"pass": "#1e8449", "ok": "#1e8449", "good": "#1e8449",
                    "okay": "#b9770e", "warn": "#b9770e", "warning": "#b9770e",
@@ -193,6 +193,17 @@ class AnalysisPanel(QWidget, ShowsJob):
         osim_row = QHBoxLayout()
         osim_row.addWidget(self.osim_model, 1)
         osim_row.addWidget(self.osim_browse)
+        self.ik_tasks = QComboBox(self)
+        self.ik_tasks.addItem("none (every marker weighs 1)", None)
+        self.ik_tasks.setToolTip("An OpenSim IK setup or task set file (.xml): its marker "
+                                 "weights and coordinate tasks weigh the OpenSim model's "
+                                 "inverse kinematics")
+        self.ik_browse = QPushButton("Choose…", self)
+        self.ik_browse.setToolTip("Choose an OpenSim IK setup or task set file (.xml)")
+        self.ik_browse.clicked.connect(self._choose_ik_tasks)
+        ik_row = QHBoxLayout()
+        ik_row.addWidget(self.ik_tasks, 1)
+        ik_row.addWidget(self.ik_browse)
         form.addRow("Mass", self.mass)
         form.addRow("Height", self.height)
         form.addRow("Gender", self.gender)
@@ -202,8 +213,10 @@ class AnalysisPanel(QWidget, ShowsJob):
         form.addRow("Marker cutoff", self.cutoff)
         form.addRow("GRF split", self.distribution)
         form.addRow("OpenSim model", osim_row)
+        form.addRow("IK task set", ik_row)
         self._fields = (self.mass, self.height, self.gender, self.markerset, self.static,
-                        self.dof, self.cutoff, self.distribution, self.osim_model)
+                        self.dof, self.cutoff, self.distribution, self.osim_model,
+                        self.ik_tasks)
         for w in self._fields:
             sig = w.valueChanged if isinstance(w, QDoubleSpinBox) else w.currentIndexChanged
             sig.connect(self._remember)
@@ -276,7 +289,7 @@ class AnalysisPanel(QWidget, ShowsJob):
         self.trial = trial
         self._fill_static_choices()
         on = trial is not None
-        for w in (*self._fields, self.osim_browse):
+        for w in (*self._fields, self.osim_browse, self.ik_browse):
             w.setEnabled(on)
         self.run_button.setEnabled(on and not self.is_running)
         if trial is None:
@@ -295,6 +308,7 @@ class AnalysisPanel(QWidget, ShowsJob):
             elif isinstance(base.get("static"), dict):
                 base["static"] = None
             base["osim_model"] = stored_model_path(base.get("osim_model"))
+            base["ik_tasks"] = stored_model_path(base.get("ik_tasks"))
             self._settings[trial.id] = base
         self._show_settings(self._settings[trial.id])
 
@@ -321,6 +335,7 @@ class AnalysisPanel(QWidget, ShowsJob):
             self.cutoff.setValue(float(s.get("cutoff_hz") or 0.0))
             self._select(self.distribution, s.get("distribution"))
             self._select(self.osim_model, s.get("osim_model"), add=True, short=True)
+            self._select(self.ik_tasks, s.get("ik_tasks"), add=True, short=True)
         finally:
             for w in self._fields:
                 w.blockSignals(False)
@@ -352,6 +367,9 @@ class AnalysisPanel(QWidget, ShowsJob):
             "cutoff_hz": self.cutoff.value() or None,
             "distribution": self.distribution.currentData(),
             "osim_model": self.osim_model.currentData(),
+            # (a task set weighs the model's inverse kinematics: nothing without a model)
+            "ik_tasks": (self.ik_tasks.currentData() if self.osim_model.currentData()
+                         else None),
         }
 
     def set_settings(self, **values: Any) -> None:
@@ -371,6 +389,13 @@ class AnalysisPanel(QWidget, ShowsJob):
                                               "OpenSim models (*.osim);;All files (*)")
         if path:
             self.set_settings(osim_model=path)
+
+    def _choose_ik_tasks(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self, "OpenSim IK setup or task set", "",
+            "OpenSim IK setups and task sets (*.xml);;All files (*)")
+        if path:
+            self.set_settings(ik_tasks=path)
 
     # ------------------------------------------------------------------ running
 

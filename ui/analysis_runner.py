@@ -41,9 +41,10 @@ def static_trial_id(value: Any, project: Project | None = None) -> int | None:
 
 
 def stored_model_path(value: Any) -> str | None:
-    """The OpenSim model file an ``osim_model`` setting names: a path (the panel's), or
-    a stored analysis' ``{"path": ..., "sha256": ...}`` (the core's key) -- None when
-    that file is no longer there (the moment columns are then gaitlab's own)."""
+    """The OpenSim model file an ``osim_model`` setting names (or the IK task set an
+    ``ik_tasks`` one does): a path (the panel's), or a stored analysis' ``{"path": ...,
+    "sha256": ...}`` (the core's key) -- None when that file is no longer there (the
+    moment columns are then gaitlab's own; the markers weigh 1)."""
     if isinstance(value, dict):
         value = value.get("path")
     if isinstance(value, str | Path) and Path(value).is_file():

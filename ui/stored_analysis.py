@@ -223,8 +223,11 @@ def kinematics_settings(rec: AnalysisRecord, project=None):
         # a file that has moved since: the skeleton is rebuilt without it
         if isinstance(kw.get(k), str) and not Path(kw[k]).is_file():
             kw[k] = None
-    if "osim_model" in kw:  # stored by content ({"path", "sha256"}): its path, if still there
-        kw["osim_model"] = stored_model_path(kw["osim_model"])
+    for k in ("osim_model", "ik_tasks"):  # by content ({"path", "sha256"}): the path
+        if k in kw:
+            kw[k] = stored_model_path(kw[k])
+    if kw.get("ik_tasks") and not kw.get("osim_model"):
+        kw["ik_tasks"] = None
     if kw.get("external_loads") and not kw.get("grf"):
         kw["external_loads"] = None
     return AnalysisSettings(**kw)

@@ -56,6 +56,7 @@ if TYPE_CHECKING:
     from gaitlab.analysis.dynamics_stage import DynamicsResult
     from gaitlab.analysis.model_joints import ModelJoints
     from gaitlab.model.opensim_model import OsimModel
+    from gaitlab.model.opensim_tasks import IKTasks
 
 __all__ = [
     "OPENSIM_COLUMNS",
@@ -133,6 +134,9 @@ class AnalysisSettings:
     gaitlab's joint loads taken about its joint points and on its axes
     (:mod:`gaitlab.analysis.model_joints`); None: gaitlab's own joints.  Only the
     dynamics use it (without them it is not read).
+    ik_tasks: an OpenSim IK setup or IK task-set file (.xml) whose marker and
+    coordinate tasks weigh that inverse kinematics (:mod:`gaitlab.model.opensim_tasks`;
+    needs ``osim_model``); None: every model marker weighs 1, no coordinate task.
     """
 
     out_dir: str | Path | None = None
@@ -153,6 +157,7 @@ class AnalysisSettings:
     calibration: Calibration | None = None
     outputs: str = "all"
     osim_model: str | Path | None = None
+    ik_tasks: str | Path | None = None
 
     def validate(self) -> AnalysisSettings:
         """Raise :class:`ParameterError` naming the first unusable setting."""
@@ -198,6 +203,13 @@ class AnalysisSettings:
         if self.osim_model is not None and not Path(self.osim_model).is_file():
             raise ParameterError("osim_model", str(self.osim_model),
                                  "an existing OpenSim model file (.osim)")
+        if self.ik_tasks is not None:
+            if self.osim_model is None:
+                raise ParameterError("ik_tasks", str(self.ik_tasks),
+                                     "an OpenSim model (osim_model) for the task set to weigh")
+            if not Path(self.ik_tasks).is_file():
+                raise ParameterError("ik_tasks", str(self.ik_tasks),
+                                     "an existing OpenSim IK setup or task set file (.xml)")
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -216,6 +228,8 @@ class AnalysisSettings:
             del d["outputs"]
         if self.osim_model is None:
             del d["osim_model"]  # (the records of analyses without a model unchanged)
+        if self.ik_tasks is None:
+            del d["ik_tasks"]
         del d["calibration"]
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in d.items()}
 
@@ -438,18 +452,30 @@ def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
     return {key: round(float(v), k) for key, v in d.items()}
 
 
+def _tasks_note(tasks: IKTasks | None) -> str:
+    """The IK task set in the model's assumption line ("" without one)."""
+    if tasks is None:
+        return ""
+    heavy = sum(1 for w in tasks.markers.values() if w not in (0.0, 1.0))
+    out = sum(1 for w in tasks.markers.values() if w == 0.0)
+    return (f"; weighed by the IK task set {Path(tasks.path).name}: {heavy} marker "
+            f"weights other than 1, {out} markers left out, {len(tasks.coordinates)} "
+            "coordinate tasks")
+
+
 def _in_model_joints(model: OsimModel, prepared: Markers, coords: dict[str, np.ndarray],
-                     dyn: DynamicsResult, lo: float, hi: float
+                     dyn: DynamicsResult, lo: float, hi: float,
+                     tasks: IKTasks | None = None
                      ) -> Job[tuple[DynamicsResult, dict[str, Any], str, ModelJoints]]:
     """The dynamics with the generalized forces in the OpenSim ``model``'s joint
     definitions, the record of it (model.json, summary.json), its assumption line and
     the placed model (:class:`~gaitlab.analysis.model_joints.ModelJoints`).
     ``prepared``: the analysis' markers, the model's among them gap-filled and filtered
-    with the analysis' own.  A job: the inverse kinematics' progress mapped onto
-    ``[lo, hi]``."""
+    with the analysis' own; ``tasks``: the IK task set weighing the inverse kinematics.
+    A job: the inverse kinematics' progress mapped onto ``[lo, hi]``."""
     from gaitlab.analysis.model_joints import in_model_joints, model_joints_job
 
-    mj = yield from forward(model_joints_job(model, prepared, coords), lo, hi)
+    mj = yield from forward(model_joints_job(model, prepared, coords, tasks), lo, hi)
     gen = in_model_joints(mj, dyn.loads, dyn.generalized)
     gen_m = (None if dyn.generalized_measured is None
              else in_model_joints(mj, dyn.lab.loads, dyn.generalized_measured))
@@ -458,7 +484,8 @@ def _in_model_joints(model: OsimModel, prepared: Markers, coords: dict[str, np.n
     note = (f"joint moments of {', '.join(mj.joints) or 'no joint'} in the joint "
             f"definitions of {Path(model.path).name} ({', '.join(mj.columns)}): the model "
             f"placed on {len(mj.pose.markers)} markers by inverse kinematics (RMS "
-            f"{ik['marker_rms_mm']} mm), gaitlab's joint loads taken about its joints")
+            f"{ik['marker_rms_mm']} mm{_tasks_note(tasks)}), gaitlab's joint loads taken "
+            "about its joints")
     return replace(dyn, generalized=gen, generalized_measured=gen_m), record, note, mj
 
 
@@ -478,11 +505,15 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     """
     settings = (settings or AnalysisSettings()).validate()
     timings: dict[str, float] = {}
-    osim = None
+    osim = tasks = None
     if settings.osim_model is not None and settings.dynamics:
         from gaitlab.model.opensim_model import read_osim
 
         osim = read_osim(settings.osim_model)  # a broken model refused before the work
+        if settings.ik_tasks is not None:  # and a task set it cannot take
+            from gaitlab.model.opensim_tasks import read_ik_tasks
+
+            tasks = read_ik_tasks(settings.ik_tasks).check(osim)
     clock = time_module.perf_counter()
     if isinstance(capture, str | Path):
         yield Progress(0.0, "reading")
@@ -673,7 +704,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         if osim is not None:
             yield Progress(0.8, "the OpenSim model's joints")
             model_use = yield from _in_model_joints(osim, markers, coords,
-                                                    dyn, 0.8, 0.85)
+                                                    dyn, 0.8, 0.85, tasks)
             dyn = model_use[0]
             assumptions.append(model_use[2])
         t_dyn = time_module.perf_counter() - clock

@@ -44,6 +44,7 @@ from gaitlab.jobs import Job, Progress, forward, run_job
 from gaitlab.model.opensim_ik import ModelPose, pose_model_job
 from gaitlab.model.opensim_joints import JointGeometry, generalized_force, locate_joint
 from gaitlab.model.opensim_model import OsimModel
+from gaitlab.model.opensim_tasks import IKTasks
 from gaitlab.model.skeleton import TOPOLOGY
 
 __all__ = ["ModelJoints", "model_joints", "model_joints_job", "in_model_joints",
@@ -88,13 +89,15 @@ class ModelJoints:
     """The model placed on one motion and its matching joints located in the lab.
 
     joints: gaitlab joint -> model joint; geometry: gaitlab joint -> its model joint's
-    :class:`~gaitlab.model.opensim_joints.JointGeometry`; pose: the inverse kinematics.
+    :class:`~gaitlab.model.opensim_joints.JointGeometry`; pose: the inverse kinematics;
+    tasks: the OpenSim IK task set that weighed it (None: every marker weighing 1).
     """
 
     model: OsimModel
     pose: ModelPose
     joints: dict[str, str]
     geometry: dict[str, JointGeometry]
+    tasks: IKTasks | None = None
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -105,7 +108,7 @@ class ModelJoints:
     def to_dict(self) -> dict[str, Any]:
         """What model.json and summary.json record of the model and its use."""
         rms = self.pose.rms_m
-        return {
+        out = {
             "path": self.model.path,
             "sha256": self.model.sha256,
             "name": self.model.name,
@@ -121,26 +124,39 @@ class ModelJoints:
                 else round(float(np.nanmax(self.pose.max_m)) * 1000, 2),
             },
         }
+        if self.tasks is not None:  # (the records without a task set unchanged)
+            out["inverse_kinematics"]["ik_tasks"] = {
+                **self.tasks.to_dict(),
+                "markers_not_in_model": [k for k in self.tasks.markers
+                                         if k not in self.model.markers]}
+        return out
 
 
 def model_joints(model: OsimModel, markers: Markers,
-                 coordinates_deg: Mapping[str, np.ndarray]) -> ModelJoints:
+                 coordinates_deg: Mapping[str, np.ndarray],
+                 tasks: IKTasks | None = None) -> ModelJoints:
     """Place ``model`` on ``markers`` (canonical lab axes, m, gaps filled and filtered as
     the analysis' own) and locate its joints that match gaitlab's; ``coordinates_deg``:
-    gaitlab's joint angles in OpenSim's names (degrees), the inverse kinematics' start.
+    gaitlab's joint angles in OpenSim's names (degrees), the inverse kinematics' start;
+    ``tasks``: an OpenSim IK task set weighing its markers and coordinates
+    (:mod:`gaitlab.model.opensim_tasks`; None: every marker weighs 1).
     :func:`model_joints_job` is the same as a job."""
-    return run_job(model_joints_job(model, markers, coordinates_deg))
+    return run_job(model_joints_job(model, markers, coordinates_deg, tasks))
 
 
 def model_joints_job(model: OsimModel, markers: Markers,
-                     coordinates_deg: Mapping[str, np.ndarray]) -> Job[ModelJoints]:
+                     coordinates_deg: Mapping[str, np.ndarray],
+                     tasks: IKTasks | None = None) -> Job[ModelJoints]:
     """:func:`model_joints` as a job: the inverse kinematics' progress, block by block
     (:func:`gaitlab.model.opensim_ik.pose_model_job`, the first 90%), then one step per
     joint located (~0.1 s each on 60,000 frames); returns the :class:`ModelJoints`."""
     start = {k: (np.asarray(v, float) if k in LINEAR_COORDINATES
                  else np.radians(np.asarray(v, float)))
              for k, v in coordinates_deg.items()}
-    pose = yield from forward(pose_model_job(model, markers, start), 0.0, 0.9)
+    weights = None if tasks is None else tasks.markers
+    targets = None if tasks is None else tasks.check(model).targets(model)
+    pose = yield from forward(pose_model_job(model, markers, start, weights=weights,
+                                             coordinate_tasks=targets), 0.0, 0.9)
     joints = {}
     geometry = {}
     matching = matching_joints(model)
@@ -152,7 +168,7 @@ def model_joints_job(model: OsimModel, markers: Markers,
         joints[ours] = theirs
         geometry[ours] = locate_joint(j, parent, pose.coordinates)
         yield Progress(0.9 + 0.1 * (k + 1) / len(matching), f"the model's {theirs} located")
-    return ModelJoints(model, pose, joints, geometry)
+    return ModelJoints(model, pose, joints, geometry, tasks)
 
 
 def in_model_joints(mj: ModelJoints, loads: JointLoads,

@@ -52,6 +52,11 @@ def analysis_key(settings: AnalysisSettings) -> dict[str, Any]:
         # the model by content too: an edited model is another analysis
         d["osim_model"] = {"path": str(settings.osim_model),
                            "sha256": read_osim(settings.osim_model).sha256}
+        if settings.ik_tasks is not None:  # the task set by content too (and its file's)
+            from gaitlab.model.opensim_tasks import read_ik_tasks
+
+            d["ik_tasks"] = {"path": str(settings.ik_tasks),
+                             "sha256": read_ik_tasks(settings.ik_tasks).sha256}
     d.pop("out_dir", None)
     d["gaitlab_version"] = __version__
     return d

@@ -8,7 +8,8 @@ Jacobians.  Here one loop over the frames runs each frame's own iterations in sm
 scratch arrays.  The model is handed over as flat arrays (:func:`encode` in
 ``opensim_ik``): per chain joint its parent body, offset frames and transform axes,
 per axis its function (constant, linear or an OpenSim SimmSpline, times a multiplier's
-scale), per marker its body, location and weight.
+scale), per marker its body, location and weight, per coordinate task (an OpenSim IK
+task set's ``IKCoordinateTask``) its parameter, column, weight and target.
 
 The operations are those of the numpy solver it replaced (gaitlab.model.opensim_ik
 before this kernel: the chain's transform as
@@ -88,10 +89,11 @@ def _turn(r, x, y, z, angle, m, out):
 @njit(cache=True, error_model="numpy")
 def _evaluate(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind, avec,
               acoord, aconst, fkind, fscale, fslope, fint, fspl, sx, sy, sb, sc, sd,
-              pcol, qjoint, mbody, mloc, sw, nzcols, nzcount, want, body_r, body_o,
-              jpoint, angular, linear, dp, work, resid, jac):
-    """The weighted residual ``resid (3 m,)`` at the pose ``rot``, ``org``, ``q`` of one
-    frame, and its cost; with ``want``, the Jacobian's non-zero columns too: ``jac (m,
+              pcol, qjoint, mbody, mloc, sw, nzcols, nzcount, tparam, tcol, tsw, ttarget,
+              want, body_r, body_o, jpoint, angular, linear, dp, work, resid, jac):
+    """The weighted residual ``resid (3 m + T,)`` at the pose ``rot``, ``org``, ``q`` of
+    one frame (the markers', then the coordinate tasks': ``tsw (q[tcol] - ttarget)``),
+    and its cost; with ``want``, the Jacobian's non-zero columns too: ``jac (m,
     3, K)``, marker ``k``'s rows in the columns ``nzcols[k, :nzcount[k]]`` (the root's
     six, then the coordinates of the joints above its body).  ``work (6, 3, 3)``:
     scratch."""
@@ -200,13 +202,18 @@ def _evaluate(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind, a
             jac[k, 0, e] = (wy * arm[2] - wz * arm[1] + linear[c, 0]) * w
             jac[k, 1, e] = (wz * arm[0] - wx * arm[2] + linear[c, 1]) * w
             jac[k, 2, e] = (wx * arm[1] - wy * arm[0] + linear[c, 2]) * w
+    first = 3 * mbody.shape[0]
+    for t in range(tcol.shape[0]):  # (their Jacobian: tsw in column tparam, constant)
+        r = (q[tcol[t]] - ttarget[t]) * tsw[t]
+        resid[first + t] = r
+        cost += r * r
     return cost
 
 
 @njit(cache=True, error_model="numpy")
-def _normal_equations(jac, resid, nzcols, nzcount, damping, a, g):
+def _normal_equations(jac, resid, nzcols, nzcount, tparam, tsw, damping, a, g):
     """``a = J^T J + damping diag(J^T J + 1e-12)`` and ``g = J^T r`` from the non-zero
-    columns (see :func:`_evaluate`)."""
+    columns and the coordinate tasks (see :func:`_evaluate`)."""
     npar = g.shape[0]
     for i in range(npar):
         g[i] = 0.0
@@ -221,6 +228,11 @@ def _normal_equations(jac, resid, nzcols, nzcount, damping, a, g):
             g[ce] += u0 * r0 + u1 * r1 + u2 * r2
             for f in range(e, cnt):  # (the columns ascend: the upper triangle)
                 a[ce, nzcols[k, f]] += u0 * jac[k, 0, f] + u1 * jac[k, 1, f] + u2 * jac[k, 2, f]
+    first = 3 * nzcols.shape[0]
+    for t in range(tparam.shape[0]):
+        p = tparam[t]
+        g[p] += tsw[t] * resid[first + t]
+        a[p, p] += tsw[t] * tsw[t]
     for i in range(npar):
         for j in range(i):
             a[i, j] = a[j, i]
@@ -268,7 +280,7 @@ def _try_pose(rot2, org2, q2, f, rot, org, q, meas, seen, chain, scratch, cost, 
     ``cost`` -- the frame's pose becomes the candidate and the scratch slot the
     current one.  Returns ``(cost, cur)`` after the try: the warm start and every
     Levenberg-Marquardt step try their candidate alike.  ``chain``: the model's arrays
-    of :func:`_evaluate` (``jparent`` to ``nzcount``), ``scratch`` its work arrays
+    of :func:`_evaluate` (``jparent`` to ``ttarget``), ``scratch`` its work arrays
     (``body_r`` to ``work``), as tuples: a call of more than 30 arguments is a call
     with ``*args`` to Python, which numba cannot inline; inlined, the helper costs
     nothing (called, ~5% of the solve)."""
@@ -286,11 +298,12 @@ def _try_pose(rot2, org2, q2, f, rot, org, q, meas, seen, chain, scratch, cost, 
 @njit(cache=True, error_model="numpy")
 def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind, avec,
                  acoord, aconst, fkind, fscale, fslope, fint, fspl, sx, sy, sb, sc, sd,
-                 qparam, pcol, qjoint, mbody, mloc, sw, nzcols, nzcount, iterations,
-                 tolerance, warm, prev_rot, prev_org, prev_q, resid_out, iters_out):
+                 qparam, pcol, qjoint, mbody, mloc, sw, nzcols, nzcount, tparam, tcol, tsw,
+                 ttarget, iterations, tolerance, warm, prev_rot, prev_org, prev_q, resid_out,
+                 iters_out):
     """Solve every frame in place: ``rot (n, 3, 3)``, ``org (n, 3)`` the root's pose and
     ``q (n, C)`` the chain's coordinates (the solved ones, ``qparam >= 0``, updated),
-    from their start values; writes the weighted residual ``resid_out (n, 3 m)`` and
+    from their start values; writes the weighted residual ``resid_out (n, 3 m + T)`` and
     the iterations taken ``iters_out (n,)``.
 
     Warm start: a frame starts from the previous frame's solution (its root pose and
@@ -300,7 +313,10 @@ def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind
 
     Per frame, Levenberg-Marquardt on the parameters ``[root turn (3), root shift (3),
     solved coordinates]`` (``pcol``: each one's column of ``q``, -1 for the root's; per
-    marker ``nzcols``, ``nzcount``: the parameters that move it, ascending):
+    marker ``nzcols``, ``nzcount``: the parameters that move it, ascending; per
+    coordinate task ``tparam`` its parameter, ``tcol`` its column of ``q``, ``tsw`` the
+    square root of its weight, ``ttarget`` its target, rad or m: one more residual,
+    ``tsw (q - ttarget)``):
     ``(J^T J + d diag(J^T J + 1e-12)) x = -J^T r`` (Cholesky), a step
     accepted when it lowers the cost (``d`` / 3, floored at 1e-9) else refused
     (``d`` * 4); done when the step's largest component is below ``tolerance``, or
@@ -320,7 +336,7 @@ def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind
     dp = np.zeros((nq, 3))
     work = np.empty((6, 3, 3))
     jacs = np.zeros((2, m, 3, kmax))  # the current and the candidate's (see _try_pose)
-    resids = np.empty((2, 3 * m))
+    resids = np.empty((2, 3 * m + tcol.shape[0]))
     a = np.empty((npar, npar))
     g = np.empty(npar)
     x = np.empty(npar)
@@ -329,15 +345,15 @@ def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind
     q2 = np.empty(nq)
     chain = (jparent, pr, pt, cr, ct, afirst, akind, avec, acoord, aconst, fkind, fscale,
              fslope, fint, fspl, sx, sy, sb, sc, sd, pcol, qjoint, mbody, mloc, sw, nzcols,
-             nzcount)
+             nzcount, tparam, tcol, tsw, ttarget)
     scratch = (body_r, body_o, jpoint, angular, linear, dp, work)
     for f in range(n):
         cur = 0
         cost = _evaluate(rot[f], org[f], q[f], meas[f], seen[f], jparent, pr, pt, cr, ct,
                          afirst, akind, avec, acoord, aconst, fkind, fscale, fslope, fint,
                          fspl, sx, sy, sb, sc, sd, pcol, qjoint, mbody, mloc, sw, nzcols,
-                         nzcount, True, body_r, body_o, jpoint, angular, linear, dp, work,
-                         resids[0], jacs[0])
+                         nzcount, tparam, tcol, tsw, ttarget, True, body_r, body_o, jpoint,
+                         angular, linear, dp, work, resids[0], jacs[0])
         if f > 0 or warm:
             for i in range(3):
                 for j in range(3):
@@ -354,9 +370,11 @@ def solve_frames(rot, org, q, meas, seen, jparent, pr, pt, cr, ct, afirst, akind
         done = 0
         for it in range(iterations):
             done = it + 1
-            _normal_equations(jacs[cur], resids[cur], nzcols, nzcount, damping, a, g)
+            _normal_equations(jacs[cur], resids[cur], nzcols, nzcount, tparam, tsw, damping,
+                              a, g)
             if not _solve_spd(a, g, x):
-                _normal_equations(jacs[cur], resids[cur], nzcols, nzcount, damping, a, g)
+                _normal_equations(jacs[cur], resids[cur], nzcols, nzcount, tparam, tsw, damping,
+                              a, g)
                 x[:] = -np.linalg.solve(a, g)
             # the stepped pose: the root turned by the rotation vector x[:3], shifted
             angle = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])

@@ -18,8 +18,12 @@ a cancel stops between two):
   default values (the gait2354 toes, which carry no marker);
 * every marker weighs the same unless ``weights`` says otherwise (OpenSim's IK task
   weights are a setup file's, not the model's: subject01's, judging from its IK
-  solution, held the pelvis markers ten times as tight, see tests/test_opensim_ik.py);
-  a marker unseen in a frame weighs nothing there;
+  solution, held the pelvis markers ten times as tight, see tests/test_opensim_ik.py;
+  :mod:`gaitlab.model.opensim_tasks` reads such a file); a marker unseen in a frame
+  weighs nothing there;
+* ``coordinate_tasks`` (OpenSim's IKCoordinateTask) add ``weight * (q - target)^2`` to
+  a frame's cost for a solved coordinate; a coordinate that moves no marker (the
+  gait2354 toes) is set to its target, the optimum of its task alone;
 * the coordinates start from ``initial`` when given (e.g. gaitlab's own joint angles in
   OpenSim's names), else from their defaults -- or from the previous frame's solution
   (root pose and solved coordinates) when the markers sit closer to it (the warm
@@ -37,7 +41,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gaitlab.capture.model import Markers
-from gaitlab.errors import ModelReadError, check_number
+from gaitlab.errors import ModelReadError, ParameterError, check_number
 from gaitlab.jobs import Job, Progress, run_job
 from gaitlab.model._ik_kernel import solve_frames
 from gaitlab.model.opensim_joints import MIN_MARKERS, BodyPose, child_pose, fit_bodies
@@ -132,7 +136,8 @@ class _Problem:
     model's chain as the flat arrays of the compiled solver (:meth:`arrays`)."""
 
     def __init__(self, model: OsimModel, order: list[OsimJoint], root: str,
-                 names: tuple[str, ...], weight: np.ndarray):
+                 names: tuple[str, ...], weight: np.ndarray,
+                 tasks: Mapping[str, tuple[float, float]] | None = None):
         self.model = model
         self.order = order
         self.root = root
@@ -151,6 +156,8 @@ class _Problem:
                             if not model.coordinates[c].locked)
         #: the chain's coordinates (the solved ones and the locked ones), in joint order
         self.columns = tuple(c for j in self.chain for c in j.coordinates)
+        #: coordinate tasks on solved coordinates: name -> (weight, target rad / m)
+        self.tasks = {c: t for c, t in (tasks or {}).items() if c in self.solved}
 
     def bodies(self, rot: np.ndarray, origin: np.ndarray, q: Mapping[str, np.ndarray]
                ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -162,7 +169,7 @@ class _Problem:
 
     def arrays(self) -> tuple:
         """The model's arguments of :func:`~gaitlab.model._ik_kernel.solve_frames`, from
-        ``jparent`` to ``nzcount`` (see there and :func:`_function_arrays`)."""
+        ``jparent`` to ``ttarget`` (see there and :func:`_function_arrays`)."""
         body_index = {self.root: 0}
         for k, j in enumerate(self.chain):
             body_index[j.child.body] = k + 1
@@ -200,8 +207,14 @@ class _Problem:
         for k, v in enumerate(moving):
             nzcols[k, :len(v)] = v
         pcol = np.array([-1] * 6 + [self.columns.index(c) for c in self.solved], np.int64)
+        tasks = list(self.tasks.items())
+        tparam = np.array([6 + self.solved.index(c) for c, _ in tasks], np.int64)
+        tcol = np.array([self.columns.index(c) for c, _ in tasks], np.int64)
+        tsw = np.sqrt(np.array([float(w) for _, (w, _t) in tasks]))
+        ttarget = np.array([float(t) for _, (_w, t) in tasks])
         return (jparent, pr, pt, cr, ct, afirst, akind, avec, acoord, aconst, *functions,
-                qparam, pcol, qjoint, mbody, mloc, self.sqrt_weight, nzcols, nzcount)
+                qparam, pcol, qjoint, mbody, mloc, self.sqrt_weight, nzcols, nzcount,
+                tparam, tcol, tsw, ttarget)
 
 
 def _function_arrays(functions: list) -> tuple:
@@ -245,19 +258,24 @@ def _function_arrays(functions: list) -> tuple:
 def pose_model(model: OsimModel, markers: Markers,
                initial: Mapping[str, np.ndarray] | None = None, *,
                weights: Mapping[str, float] | None = None,
+               coordinate_tasks: Mapping[str, tuple[float, float]] | None = None,
                iterations: int = 40) -> ModelPose:
     """Fit ``model`` to ``markers`` (positions m, any lab axes) frame by frame (see the
     module); ``initial``: coordinate -> ``(n,)`` start values (rad, m); ``weights``:
     marker -> weight of its squared distance (1 for those not named; 0 leaves a marker
-    out).  Long captures are solved in blocks of :data:`BLOCK` frames (the Jacobians of
-    a block in memory); :func:`pose_model_job` is the same as a job."""
+    out); ``coordinate_tasks``: coordinate -> (weight, target rad / m), see the module
+    (e.g. :meth:`gaitlab.model.opensim_tasks.IKTasks.targets`).  Long captures are
+    solved in blocks of :data:`BLOCK` frames (the Jacobians of a block in memory);
+    :func:`pose_model_job` is the same as a job."""
     return run_job(pose_model_job(model, markers, initial, weights=weights,
+                                  coordinate_tasks=coordinate_tasks,
                                   iterations=iterations))
 
 
 def pose_model_job(model: OsimModel, markers: Markers,
                    initial: Mapping[str, np.ndarray] | None = None, *,
                    weights: Mapping[str, float] | None = None,
+                   coordinate_tasks: Mapping[str, tuple[float, float]] | None = None,
                    iterations: int = 40) -> Job[ModelPose]:
     """:func:`pose_model` as a job (:mod:`gaitlab.jobs`): yields a
     :class:`~gaitlab.jobs.Progress` after each block of :data:`BLOCK` frames (fraction:
@@ -269,8 +287,9 @@ def pose_model_job(model: OsimModel, markers: Markers,
     if weights is not None:
         for k, w in weights.items():
             check_number(f"weight of marker {k}", w, "a weight >= 0", low=0.0)
+    tasks = _coordinate_tasks(model, coordinate_tasks)
     if n <= BLOCK:
-        pose, _ = _pose_block(model, markers, initial, weights, iterations, None)
+        pose, _ = _pose_block(model, markers, initial, weights, tasks, iterations, None)
         yield Progress(1.0, f"inverse kinematics: {n} of {n} frames")
         return pose
     parts = []
@@ -281,7 +300,7 @@ def pose_model_job(model: OsimModel, markers: Markers,
                       start_time_s=markers.start_time_s + a / markers.rate_hz)
         init = None if initial is None else {k: np.asarray(v)[a:b]
                                              for k, v in initial.items()}
-        pose, last = _pose_block(model, sub, init, weights, iterations, last)
+        pose, last = _pose_block(model, sub, init, weights, tasks, iterations, last)
         parts.append(pose)
         yield Progress(b / n, f"inverse kinematics: {b} of {n} frames")
     first = parts[0]
@@ -295,9 +314,31 @@ def pose_model_job(model: OsimModel, markers: Markers,
                      cat([p.max_m for p in parts]), cat([p.errors_m for p in parts]))
 
 
+def _coordinate_tasks(model: OsimModel, tasks: Mapping[str, tuple[float, float]] | None
+                      ) -> dict[str, tuple[float, float]]:
+    """The coordinate tasks checked: each a coordinate of a joint below the root (the
+    root's own are not parameters: the root body moves freely), a weight >= 0 and a
+    finite target; locked coordinates and tasks weighing 0 left out."""
+    if not tasks:
+        return {}
+    _, order = _tree(model)
+    below = {c for j in order for c in j.coordinates}
+    out = {}
+    for c, (w, target) in tasks.items():
+        if c not in below:
+            raise ParameterError("coordinate task", c, "a coordinate of a joint below the "
+                                 f"root body of {model.path}")
+        check_number(f"weight of coordinate task {c}", w, "a weight >= 0", low=0.0)
+        check_number(f"target of coordinate task {c}", target, "a finite value (rad, m)")
+        if w > 0 and not model.coordinates[c].locked:
+            out[c] = (float(w), float(target))
+    return out
+
+
 def _pose_block(model: OsimModel, markers: Markers,
                 initial: Mapping[str, np.ndarray] | None,
-                weights: Mapping[str, float] | None, iterations: int,
+                weights: Mapping[str, float] | None,
+                tasks: Mapping[str, tuple[float, float]], iterations: int,
                 last: tuple[np.ndarray, np.ndarray, np.ndarray] | None
                 ) -> tuple[ModelPose, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
     """The frames of one block; ``last``: the solution (root rotation, origin, chain
@@ -323,8 +364,11 @@ def _pose_block(model: OsimModel, markers: Markers,
                     else np.full(n, model.coordinates[c].default))
             q[c] = np.where(np.isfinite(q[c]), q[c], model.coordinates[c].default)
     problem = _Problem(model, order, root, names,
-                       np.array([float(weights.get(k, 1.0)) for k in names]))
+                       np.array([float(weights.get(k, 1.0)) for k in names]), tasks)
     solved = problem.solved
+    for c, (_, target) in tasks.items():
+        if c not in solved:  # it moves no marker: its task's own optimum
+            q[c] = np.full(n, target)
     good = np.isfinite(start.rotation).all(axis=(1, 2))
     rot = np.ascontiguousarray(np.where(good[:, None, None], start.rotation, np.eye(3)))
     origin = np.ascontiguousarray(np.where(good[:, None], start.origin, 0.0))
@@ -333,7 +377,7 @@ def _pose_block(model: OsimModel, markers: Markers,
     qs = np.empty((n, len(columns)))
     for i, c in enumerate(columns):
         qs[:, i] = q[c]
-    resid = np.empty((n, 3 * len(names)))
+    resid = np.empty((n, 3 * len(names) + len(problem.tasks)))
     taken = np.empty(n, np.int64)
     solve_frames(rot, origin, qs, np.ascontiguousarray(np.where(seen[:, :, None], measured,
                                                                 0.0)),
@@ -341,7 +385,7 @@ def _pose_block(model: OsimModel, markers: Markers,
                  *(last or (np.eye(3), np.zeros(3), np.zeros(len(columns)))), resid, taken)
     for i, c in enumerate(columns):
         q[c] = qs[:, i]
-    r0 = resid
+    r0 = resid[:, :3 * len(names)]  # (the markers'; then the coordinate tasks')
     placed = problem.bodies(rot, origin, q)
     dist = np.linalg.norm(r0.reshape(n, -1, 3) / problem.sqrt_weight[None, :, None],
                           axis=2)

@@ -58,6 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scaled OpenSim model (.osim) of the subject: the hip, knee "
                              "and ankle moments in its joint definitions (placed on "
                              "the markers by inverse kinematics)")
+    parser.add_argument("--ik-tasks", metavar="XML", dest="ik_tasks",
+                        help="OpenSim IK setup or IK task set file whose marker weights "
+                             "and coordinate tasks (default or manual values) weigh the "
+                             "--osim model's inverse kinematics (default: every marker 1)")
     parser.add_argument("--no-plots", action="store_true", dest="no_plots",
                         help="do not draw grf.png and joint_torques.png")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -102,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         markerset=args.markerset, static=args.static, dof=args.dof,
         cutoff_hz=None if not args.cutoff else args.cutoff, grf=args.grf,
         external_loads=args.external_loads, distribution=args.distribution,
-        plots=not args.no_plots, osim_model=args.osim,
+        plots=not args.no_plots, osim_model=args.osim, ik_tasks=args.ik_tasks,
     ).validate()
     bar = ProgressBar("analyze", stream=sys.stderr)
     try:
