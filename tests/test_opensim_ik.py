@@ -285,3 +285,24 @@ def test_every_coordinate_of_a_known_pose(data):
                                                                tuple(names), 10.0)))
     assert np.isnan(gappy["pelvis_tilt"][2]) and np.isnan(gappy["knee_angle_r"][2])
     assert np.isfinite(gappy["pelvis_tilt"][[0, 1, 3]]).all()
+
+
+def test_root_coordinates_in_closed_form_and_by_gauss_newton(data, pose, monkeypatch):
+    """The gait2354 root joint (three orthogonal turns, three shifts, linear) is inverted
+    in closed form; Gauss-Newton (any other root joint) finds the same coordinates, and
+    both put the pelvis where the fit placed it."""
+    from gaitlab.model import opensim_coordinates as oc
+    from gaitlab.model.opensim_joints import child_pose
+
+    model, markers, _ = data
+    closed = oc.model_coordinates(model, pose)
+    monkeypatch.setattr(oc, "_closed_form", lambda *args: None)
+    iterated = oc.model_coordinates(model, pose)
+    n = markers.n_frames
+    for c in ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty",
+              "pelvis_tz"):
+        np.testing.assert_allclose(iterated[c], closed[c], atol=1e-10, err_msg=c)
+    r, o = child_pose(model.joint("ground_pelvis"), np.repeat(OPENSIM_GROUND[None], n, 0),
+                      np.zeros((n, 3)), closed)
+    np.testing.assert_allclose(r, pose.bodies["pelvis"].rotation, atol=1e-12)
+    np.testing.assert_allclose(o, pose.bodies["pelvis"].origin, atol=1e-12)

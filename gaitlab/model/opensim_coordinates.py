@@ -5,9 +5,15 @@ rotation and an origin in the lab) and solves the coordinates of the joints belo
 OpenSim's IK output names the root joint's own coordinates instead (gait2354's
 pelvis_tilt ... pelvis_tz of ground_pelvis).  Here they are recovered from the root
 body's placed pose: per frame, the root joint's coordinates whose transform puts the
-root body there, by Gauss-Newton on the pose's difference (the rotation's rotation
-vector, rad, and the origin's difference, m; finite-difference Jacobian), vectorised
-over frames.  The ground sits in the markers' canonical lab axes as
+root body there.  A root joint of three orthogonal rotation axes and translations,
+each driven by a coordinate of its own through a linear function (gait2354's
+ground_pelvis, most OpenSim models' root) is inverted in closed form: the rotation's
+Tait-Bryan angles about those axes (the first and last brought to within half a turn of
+``initial``), the translations by a linear solve.  Any other root joint, or a closed
+form that does not reproduce the pose to 1e-9, is solved by Gauss-Newton on the pose's
+difference (the rotation's rotation vector, rad, and the origin's difference, m;
+finite-difference Jacobian), vectorised over frames (~90 ms per 1000 frames, the
+closed form ~3 ms).  The ground sits in the markers' canonical lab axes as
 :data:`gaitlab.model.skeleton.OPENSIM_GROUND` says (OpenSim's ground: x forwards, y up,
 z right; origin the lab's), as everywhere the model is placed.
 
@@ -23,7 +29,13 @@ import numpy as np
 from gaitlab.errors import ModelReadError
 from gaitlab.model.opensim_ik import ModelPose
 from gaitlab.model.opensim_joints import child_pose
-from gaitlab.model.opensim_model import GROUND, OsimJoint, OsimModel
+from gaitlab.model.opensim_model import (
+    GROUND,
+    LinearFunction,
+    MultiplierFunction,
+    OsimJoint,
+    OsimModel,
+)
 from gaitlab.model.skeleton import OPENSIM_GROUND
 
 __all__ = ["model_coordinates", "is_rotational"]
@@ -50,6 +62,72 @@ def _rotation_vector(m: np.ndarray) -> np.ndarray:
     return v * scale[:, None]
 
 
+def _linear(function) -> tuple[float, float] | None:
+    """(slope, intercept) of a linear axis function (times its multipliers), else None."""
+    scale = 1.0
+    while isinstance(function, MultiplierFunction):
+        scale *= function.scale
+        function = function.function
+    if isinstance(function, LinearFunction) and function.slope * scale != 0.0:
+        return function.slope * scale, function.intercept * scale
+    return None
+
+
+def _closed_form(model: OsimModel, joint: OsimJoint, rot: np.ndarray, origin: np.ndarray,
+                 start: Mapping[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+    """The root joint inverted in closed form (see the module), None when it is not of
+    that kind.  ``rot``, ``origin``: the placed frames only; ``start``: the coordinates'
+    start values there."""
+    driven = [ax for ax in joint.axes if ax.coordinates]
+    names = [ax.coordinates[0] for ax in driven]
+    lines = [_linear(ax.function) for ax in driven]
+    turns = [ax for ax in driven if ax.kind == "rotation"]
+    if (len(set(names)) != len(names) or set(names) != set(joint.coordinates)
+            or any(v is None for v in lines) or len(turns) != 3
+            or any(model.coordinates[c].locked for c in names)
+            or any(ax.kind == "rotation" and ax.constant not in (None, 0.0)
+                   for ax in joint.axes)):
+        return None
+    e = np.stack([ax.axis for ax in turns], axis=1)
+    if np.abs(e.T @ e - np.eye(3)).max() > 1e-12:
+        return None
+    third = 1.0
+    if np.linalg.det(e) < 0:  # (about -u3 by -angle: a right-handed frame)
+        e = e * np.array([1.0, 1.0, -1.0])
+        third = -1.0
+    a = OPENSIM_GROUND @ joint.parent.rotation
+    # rot = a @ turns(angles) @ child.rotation.T; in the axes' frame: rx @ ry @ rz
+    m = np.einsum("ji,njk,kl->nil", a @ e, rot, joint.child.rotation @ e)
+    angles = [np.arctan2(-m[:, 1, 2], m[:, 2, 2]),
+              np.arcsin(np.clip(m[:, 0, 2], -1.0, 1.0)),
+              third * np.arctan2(-m[:, 0, 1], m[:, 0, 0])]
+    out = {}
+    line = dict(zip(names, lines, strict=True))
+    for k, (ax, angle) in enumerate(zip(turns, angles, strict=True)):
+        c = ax.coordinates[0]
+        slope, intercept = line[c]
+        if k != 1:  # (the middle one's range: a half turn; the others' a whole one)
+            near = slope * start[c] + intercept
+            angle = angle + 2 * np.pi * np.round((near - angle) / (2 * np.pi))
+        out[c] = (angle - intercept) / slope
+    # origin = a @ p + (the child frame's offset): p along the translation axes
+    p = (origin + np.einsum("nij,j->ni", rot, joint.child.translation)
+         - OPENSIM_GROUND @ joint.parent.translation) @ a
+    shifts = [ax for ax in joint.axes if ax.kind != "rotation"]
+    for ax in shifts:
+        if not ax.coordinates:
+            p = p - ax.constant * ax.axis
+    moving = [ax for ax in shifts if ax.coordinates]
+    if moving:
+        d = np.stack([ax.axis for ax in moving], axis=1)
+        for ax in moving:
+            p = p - line[ax.coordinates[0]][1] * ax.axis
+        y = p @ np.linalg.pinv(d).T
+        for k, ax in enumerate(moving):
+            out[ax.coordinates[0]] = y[:, k] / line[ax.coordinates[0]][0]
+    return out
+
+
 def _root_coordinates(model: OsimModel, joint: OsimJoint, rot: np.ndarray,
                       origin: np.ndarray, initial: Mapping[str, np.ndarray],
                       iterations: int) -> dict[str, np.ndarray]:
@@ -74,6 +152,11 @@ def _root_coordinates(model: OsimModel, joint: OsimJoint, rot: np.ndarray,
         r, o = child_pose(joint, ground, zero, values)
         return np.concatenate([_rotation_vector(target_t @ r), o - target_o], axis=1)
 
+    closed = _closed_form(model, joint, rot[good], target_o, q) if k else None
+    if closed is not None:
+        if np.abs(residual(closed)).max() <= 1e-9:
+            iterations = 0  # (exact: nothing left to iterate)
+        q = closed
     for _ in range(iterations if free and k else 0):
         r0 = residual(q)
         jac = np.empty((k, 6, len(free)))
