@@ -21,8 +21,10 @@ import pytest
 from gaitlab.analysis.analyze import AnalysisSettings, analyze
 from gaitlab.cli.main import main
 from gaitlab.evaluation.comparisons import compare_moments
+from gaitlab.io import read_capture
 from gaitlab.io.mot_reader import read_opensim_motion
 from gaitlab.jobs import run_job
+from gaitlab.model.opensim_model import read_osim
 
 MASS = 72.6
 FLEXION = [f"{c}_{s}_moment" for c in ("hip_flexion", "knee_angle", "ankle_angle")
@@ -146,8 +148,10 @@ def test_records(with_model):
 
 def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch):
     """The analysis yields the inverse kinematics' steps, block by block, and the model
-    joints', within its model step (0.8 to 0.85), its fractions never going back;
+    joints', within its model step (its expected share of the bar, model_share: 0.048
+    on these 151 frames, from 0.8 of the rest), its fractions never going back;
     cancelled at the first of them, it stops there: one block solved."""
+    from gaitlab.analysis.model_joints import model_share
     from gaitlab.errors import JobCancelled
     from gaitlab.model import opensim_ik
 
@@ -160,15 +164,20 @@ def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch):
     run_job(analyze(f / "subject01_walk1.trc", settings), steps.append)
     fractions = [s.fraction for s in steps]
     assert fractions == sorted(fractions)
+    share = model_share(read_osim(f / "subject01_simbody.osim"),
+                        read_capture(f / "subject01_walk1.trc").markers)
+    assert 0.045 < share < 0.05
+    lo = 0.8 * (1 - share) / 0.95
     ik = [(s.fraction, s.message) for s in steps if s.message.startswith("inverse kin")]
-    assert ik == [(pytest.approx(0.8 + 0.045 * 80 / 151), "inverse kinematics: 80 of 151 "
-                   "frames"), (pytest.approx(0.845), "inverse kinematics: 151 of 151 frames")]
+    assert ik == [(pytest.approx(lo + 0.9 * share * 80 / 151), "inverse kinematics: 80 "
+                   "of 151 frames"), (pytest.approx(lo + 0.9 * share),
+                                      "inverse kinematics: 151 of 151 frames")]
     assert steps[fractions.index(ik[0][0]) - 1].message == "the OpenSim model's joints"
     # then the joints located, one step each (up to the next analysis step's 0.85)
     located = [s for s in steps if s.message.endswith(" located")]
     assert [s.message for s in located] == [f"the model's {j} located" for j in (
         "hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")]
-    assert located[-1].fraction == pytest.approx(0.85)
+    assert located[-1].fraction == pytest.approx(lo + share)
     solved = []
     block = opensim_ik._pose_block
 
@@ -260,3 +269,38 @@ def test_model_ik_marker_errors(with_model):
         f"  model IK (model_ik.mot): marker error RMS {1000 * e['rms_m']['mean']:.1f} mm "
         f"(mean over 151 frames), max {1000 * e['max_m']['max']:.1f} mm (R.Acromium at "
         f"{e['max_m']['time_s']:.3f} s); most often the largest: R.Acromium")
+
+
+def test_the_model_step_takes_its_expected_share_of_the_bar(shared_data):
+    """The model step's share of the progress bar grows with the frames (its inverse
+    kinematics' cost does, the rest of an analysis' less), towards the two-thirds it
+    takes of a long capture's time: model_share 0.048 at 151 frames, 0.30 at 1,510,
+    ~0.61 at 15,100 (measured there: the IK 2.4 of 4.2 s, 0.57).  On the trial tiled
+    ten times the analysis' fractions still only grow, the IK's span is that share."""
+    from dataclasses import replace
+
+    from gaitlab.analysis.model_joints import model_share
+
+    f = _folder(shared_data)
+    model = read_osim(f / "subject01_simbody.osim")
+    cap = read_capture(f / "subject01_walk1.trc")
+    shares = []
+    for reps in (1, 10, 100, 400):
+        m = cap.markers
+        shares.append(model_share(model, replace(m, positions=np.concatenate(
+            [m.positions] * reps))))
+    assert shares == sorted(shares) and 0.045 < shares[0] < 0.05
+    assert 0.25 < shares[1] < 0.35 and 0.55 < shares[2] < 0.65 and shares[3] < 0.7
+    long = replace(cap, markers=replace(cap.markers, positions=np.concatenate(
+        [cap.markers.positions] * 10)))
+    steps = []
+    run_job(analyze(long, AnalysisSettings(static=f / "subject01_static.trc", plots=False,
+                                           osim_model=f / "subject01_simbody.osim",
+                                           outputs="motion")), steps.append)
+    fractions = [s.fraction for s in steps]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    start = next(s.fraction for s in steps if s.message == "the OpenSim model's joints")
+    end = [s.fraction for s in steps if s.message.endswith(" located")][-1]
+    assert end - start == pytest.approx(shares[1])
+    ik = [s.fraction for s in steps if s.message.startswith("inverse kinematics")]
+    assert len(ik) == 2 and ik[-1] == pytest.approx(start + 0.9 * shares[1])

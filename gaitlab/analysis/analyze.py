@@ -452,6 +452,22 @@ def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
     return {key: round(float(v), k) for key, v in d.items()}
 
 
+def _steps(share: float | None):
+    """The analysis' progress fractions with the OpenSim model's step (0.8 to 0.85 of
+    the steps written in :func:`analyze`) taking ``share`` of the bar, the steps before
+    and after it their own proportions of the rest; None: the fractions as written."""
+    if share is None:
+        return lambda x: x
+    k = (1.0 - share) / 0.95
+
+    def at(x: float) -> float:
+        if x <= 0.8:
+            return x * k
+        return min(1.0, 0.8 * k + share + (x - 0.85) * k)
+
+    return at
+
+
 def _tasks_note(tasks: IKTasks | None) -> str:
     """The IK task set in the model's assumption line ("" without one)."""
     if tasks is None:
@@ -525,7 +541,10 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     else:
         timings["read"] = float(read_s) if read_s is not None else 0.0
     source = capture.metadata.source_path
-    yield Progress(0.02, "markers")
+    if osim is not None:
+        from gaitlab.analysis.model_joints import model_share
+    at = _steps(None if osim is None else model_share(osim, capture.markers))
+    yield Progress(at(0.02), "markers")
     clock = time_module.perf_counter()
     markers = canonical_markers(capture)
     if osim is not None:  # a capture that cannot place the model: refused before the work
@@ -551,7 +570,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     labels_used = set(ms.bind(markers.labels).values())
     t_model = time_module.perf_counter() - clock
 
-    yield Progress(0.06, "gaps and filtering")
+    yield Progress(at(0.06), "gaps and filtering")
     clock = time_module.perf_counter()
     if osim is None:
         markers, gaps, frep = _prepare(markers, labels_used, settings)
@@ -573,7 +592,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     tips: dict[str, np.ndarray] = {}
     t_kin = time_module.perf_counter() - clock
 
-    yield Progress(0.15, "articular centres")
+    yield Progress(at(0.15), "articular centres")
     clock = time_module.perf_counter()
     static_cs = None
     if static_markers is not None:
@@ -605,7 +624,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
         if "fixed joint" not in why:
             assumptions.append(f"{seg} rides rigidly on its parent: {why}")
 
-    yield Progress(0.25, "subject")
+    yield Progress(at(0.25), "subject")
     subject_notes_at = len(assumptions)
     meta = capture.metadata
     subject = resolve_subject(
@@ -615,7 +634,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     riding = _riding_geometry(subject, cs)
     t_model += time_module.perf_counter() - clock
 
-    yield Progress(0.3, f"joint angles ({settings.dof} dofs)")
+    yield Progress(at(0.3), f"joint angles ({settings.dof} dofs)")
     clock = time_module.perf_counter()
     time = markers.time
     ja = reconstruct(cs, settings.dof, static=cal.geometry(settings.dof) if cal else None,
@@ -625,12 +644,12 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     ja_other = None
     diff: dict[str, float] = {}
     if report:
-        yield Progress(0.4, f"joint angles ({other} dofs, for comparison)")
+        yield Progress(at(0.4), f"joint angles ({other} dofs, for comparison)")
         ja_other = reconstruct(cs, other, static=cal.geometry(other) if cal else None,
                                riding_geometry=riding, time=time)
         diff = limb_difference_cm(ja, ja_other)
 
-    yield Progress(0.5, "segment inertia and derivatives")
+    yield Progress(at(0.5), "segment inertia and derivatives")
     rots, origins = ja.pose if ja.pose is not None else ja.skeleton.forward_kinematics(ja.q)
     rate = markers.rate_hz
     heel_local = {seg: pts["heel"] for seg, pts in ja.skeleton.end_points.items()
@@ -653,7 +672,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     t_dyn = 0.0
     lab = capture.lab_frame
     if settings.dynamics:
-        yield Progress(0.6, "support phases and body mass")
+        yield Progress(at(0.6), "support phases and body mass")
         clock = time_module.perf_counter()
         from gaitlab.analysis.dynamics_stage import run_dynamics
         from gaitlab.analysis.mass import mass_from_plates
@@ -695,16 +714,16 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
                                        "the plates measure the subject")
                 body = build_body_model(ja.skeleton, subject, heel_local)
                 bm = motion(body)
-        yield Progress(0.7, "ground reactions and inverse dynamics")
+        yield Progress(at(0.7), "ground reactions and inverse dynamics")
         dyn = run_dynamics(bm, support, ja.skeleton, ja.q, rots, plates,
                            distribution=settings.distribution,
                            plate_cutoff_hz=settings.plate_cutoff_hz,
                            measured_feet=(measured_feet if settings.plate_cutoff_hz is None
                                           else None), report=report)
         if osim is not None:
-            yield Progress(0.8, "the OpenSim model's joints")
+            yield Progress(at(0.8), "the OpenSim model's joints")
             model_use = yield from _in_model_joints(osim, markers, coords,
-                                                    dyn, 0.8, 0.85, tasks)
+                                                    dyn, at(0.8), at(0.85), tasks)
             dyn = model_use[0]
             assumptions.append(model_use[2])
         t_dyn = time_module.perf_counter() - clock
@@ -774,7 +793,7 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     files: dict[str, str] = {}
     summary: dict[str, Any] = {}
     if settings.out_dir is not None:
-        yield Progress(0.85, "writing")
+        yield Progress(at(0.85), "writing")
         clock = time_module.perf_counter()
         out = Path(settings.out_dir)
         try:

@@ -48,8 +48,28 @@ from gaitlab.model.opensim_tasks import IKTasks
 from gaitlab.model.skeleton import TOPOLOGY
 
 __all__ = ["ModelJoints", "model_joints", "model_joints_job", "in_model_joints",
-           "matching_joints",
+           "matching_joints", "model_share",
            "LINEAR_COORDINATES", "SUPPORT_JOINTS"]
+
+#: The expected costs the progress bar shares out (CPU s, gait2354 on subject01_walk1
+#: tiled to 3,020 and 15,100 frames): the inverse kinematics per frame and model marker
+#: seen (157-172 us a frame for 31 markers), and the rest of an analysis with the model,
+#: fixed and per frame (0.5 s, 75 us).
+IK_S_PER_MARKER_FRAME = 5.5e-6
+REST_S = 0.5
+REST_S_PER_FRAME = 7.5e-5
+
+
+def model_share(model: OsimModel, markers: Markers) -> float:
+    """The share of an analysis' time the model's step is expected to take on
+    ``markers`` (its inverse kinematics: frames times the model's markers the capture
+    has, see :data:`IK_S_PER_MARKER_FRAME`): ~0.05 on 151 frames, ~0.6 on 15,000, so
+    that the progress bar advances evenly through it."""
+    n = markers.n_frames
+    seen = len(set(model.markers) & set(markers.labels))
+    ik = IK_S_PER_MARKER_FRAME * seen * n
+    return ik / (ik + REST_S + REST_S_PER_FRAME * n)
+
 
 #: gaitlab's coordinates in metres (the others are angles, degrees in its outputs).
 LINEAR_COORDINATES = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
