@@ -124,7 +124,8 @@ class AnalysisSettings:
     results without reading and calibrating the static trial again for every trial.
     outputs: ``"all"`` (model.json, summary.json, joint_angles.mot and every dynamics
     file) or ``"motion"``: only what OpenSim's inverse kinematics and dynamics tools
-    write -- joint_angles.mot and the inverse_dynamics*.sto files -- with nothing
+    write -- joint_angles.mot, the inverse_dynamics*.sto files (and with
+    ``osim_model`` model_ik.mot) -- with nothing
     computed for the report alone (the other structure's comparison, the estimate's
     checks and comparisons against the plates, summary.json); the result's ``model``
     then has no structure comparison and ``other_angles`` is None.
@@ -132,8 +133,9 @@ class AnalysisSettings:
     its hip, knee and ankle joints are then taken in the model's joint
     definitions -- the model placed on the markers by inverse kinematics,
     gaitlab's joint loads taken about its joint points and on its axes
-    (:mod:`gaitlab.analysis.model_joints`); None: gaitlab's own joints.  Only the
-    dynamics use it (without them it is not read).
+    (:mod:`gaitlab.analysis.model_joints`), whose coordinates are written to
+    model_ik.mot as OpenSim's IK writes them (:mod:`gaitlab.analysis.model_ik`); None:
+    gaitlab's own joints.  Only the dynamics use it (without them it is not read).
     ik_tasks: an OpenSim IK setup or IK task-set file (.xml) whose marker and
     coordinate tasks weigh that inverse kinematics (:mod:`gaitlab.model.opensim_tasks`;
     needs ``osim_model``); None: every model marker weighs 1, no coordinate task.
