@@ -238,6 +238,70 @@ def test_the_compiled_contact_solve_is_the_numpy_one(setup):
     assert 0.8 < total.mean() / (72.6 * 9.81) < 1.2
 
 
+def test_the_momentum_plan_is_opt_in_and_carries_the_centre_of_mass(setup):
+    """mpc_horizon_s > 0: the sole spheres' forces planned over a horizon for the
+    reference's centre of mass and angular momentum (gaitlab.synthesis.momentum_mpc),
+    the whole-body solve pulled towards them; release_unloaded: a touching sphere given
+    no force may leave the floor.  The numpy solve; off by default."""
+    from gaitlab.synthesis.momentum_mpc import centroidal_inertia
+
+    *_, ref, ch, morph = setup
+    smp = sample_reference(ch, ref, 0.0, 0.4)
+    ff, _ = contact_feedforward(ch, smp, morph)
+    assert WholeBodyController(ch, smp, ff, default_controller(), 72.6,
+                               morph.leg_length_m)._mpc is None
+    st = replace(default_controller(), mpc_horizon_s=0.3, mpc_dt_s=0.02, mpc_interval=5,
+                 mpc_com_frequency_hz=2.0, mpc_weight=0.5, release_unloaded=True)
+    ctl = WholeBodyController(ch, smp, ff, st, 72.6, morph.leg_length_m)
+    mpc = ctl._mpc
+    assert not ctl._compiled and ctl.bind(mujoco.MjData(ch.model)) is None
+    assert mpc.kstep == round(0.02 / ctl.h) and mpc.nk == 15
+    # the reference's centroidal quantities: velocity the derivative of the position
+    np.testing.assert_allclose(np.gradient(mpc.com, ctl.h, axis=0)[5:-5],
+                               mpc.vcom[5:-5], atol=0.02)
+    # on the reference's own state the plan carries what its centre of mass needs,
+    # pushing only and within friction, with the spheres touching now
+    d = mujoco.MjData(ch.model)
+    k = 60
+    d.qpos[:], d.qvel[:] = smp.qpos[k], smp.qvel[k]
+    mujoco.mj_forward(ch.model, d)
+    mujoco.mj_subtreeVel(ch.model, d)
+    rb = ctl._root_body
+    ic = centroidal_inertia(ch.model, d, d.subtree_com[rb])
+    np.testing.assert_allclose(ic, ic.T, atol=1e-9)
+    assert np.linalg.eigvalsh(ic).min() > 0.5  # kg m^2
+    pts = ctl.solver.bottoms(d)
+    touching = pts[:, 2] - ctl.solver.floor < 0.0
+    assert touching.sum() >= 2
+    f, on = mpc.solve(k, d.subtree_com[rb].copy(), d.subtree_linvel[rb].copy(),
+                      d.subtree_angmom[rb].copy(), pts, touching)
+    assert (on == touching).all() and not f[~on].any()
+    acc = np.gradient(mpc.vcom[:, 2], ctl.h)
+    want = mpc.mass * (acc[k:k + 10].mean() + 9.81)
+    # (the reference force, 6 % off here, would not do)
+    assert f[:, 2].sum() == pytest.approx(want, rel=0.04)
+    assert (f[:, 2] >= 0).all()
+    assert (np.hypot(f[:, 0], f[:, 1]) <= 0.8 * f[:, 2] + 1e-9).all()
+    # simulated: the walk tracked, the plan re-made every mpc_interval steps, the floor
+    # carrying the body
+    sim = run_job(simulate(ch, ctl, smp))
+    assert mpc.solves == pytest.approx(smp.n / 5, abs=2)
+    err = np.degrees(sim.qpos[:, ch.qpos_index] - smp.qpos[1:, ch.qpos_index])
+    assert np.sqrt(np.mean(err ** 2)) < 2.5
+    assert np.abs(sim.qpos[:, :3] - smp.qpos[1:, :3]).max() < 0.02
+    total = sim.contact_force["right"][:, 2] + sim.contact_force["left"][:, 2]
+    assert 0.8 < total.mean() / (72.6 * 9.81) < 1.2
+    # release_reference_m: the reference's sphere heights, the same as the plan's
+    ctl2 = WholeBodyController(ch, smp, ff, replace(st, release_reference_m=0.005), 72.6,
+                               morph.leg_length_m)
+    np.testing.assert_allclose(ctl2._ref_z, mpc.pts[:, :, 2], atol=1e-9)
+    assert (ctl2._ref_z.min(axis=1) - ctl.solver.floor < 0.0).all()  # a foot stands
+    for name, value in (("mpc_weight", -1.0), ("mpc_dt_s", 0.0), ("mpc_interval", 0),
+                        ("release_reference_m", -0.1)):
+        with pytest.raises(ParameterError, match=name):
+            replace(default_controller(), **{name: value}).validate()
+
+
 def test_the_kernels_rotation_error_is_mujocos():
     from gaitlab.synthesis._wbc_kernel import rotation_error
 

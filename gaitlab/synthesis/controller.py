@@ -276,6 +276,22 @@ class ControllerSettings:
     (:func:`~gaitlab.synthesis.whole_body.contact_feedforward`) or ``planned``
     (:func:`~gaitlab.synthesis.whole_body.planned_feedforward`); compiled: use the
     compiled solve when the options allow.
+
+    Momentum plan (opt-in, the numpy solve; :mod:`gaitlab.synthesis.momentum_mpc`):
+    mpc_horizon_s > 0 plans the sole spheres' forces over that horizon (knots
+    mpc_dt_s apart, re-planned every mpc_interval steps) for the reference's centre of
+    mass (mpc_com_frequency_hz) and angular momentum (mpc_angular_weight), near the
+    reference forces (mpc_ridge per N), with the reference's contact schedule (spheres
+    within mpc_contact_m of the floor); the whole-body solve's sphere forces are then
+    pulled towards the plan's first knot with mpc_weight per N;
+    mpc_orientation_hz > 0 adds the pelvis' orientation error times that rate (2 pi f)
+    times the body's centroidal inertia to the planned angular momentum;
+    mpc_wrench_weight > 0 adds rows (per N; moments per 0.1 m) holding the touching
+    spheres' total force and moment about the centre of mass at the plan's.
+    release_unloaded (round 3, ``experiments/prioritised-balance``): a touching sphere
+    to which the solve gives no force is not held still (its foot may roll about the
+    loaded ones) unless it would then move into the floor; release_reference_m > 0:
+    only where the reference holds that sphere higher than this above the floor.
     """
 
     joint_stiffness: float = 1.0
@@ -324,6 +340,18 @@ class ControllerSettings:
     compiled: bool = True
     torque_weight: float = 0.0
     landing_frequency_hz: float = 5.0
+    mpc_horizon_s: float = 0.0
+    mpc_dt_s: float = 0.04
+    mpc_interval: int = 10
+    mpc_com_frequency_hz: float = 1.5
+    mpc_angular_weight: float = 1.0
+    mpc_ridge: float = 0.05
+    mpc_contact_m: float = 0.004
+    mpc_weight: float = 1.0
+    mpc_orientation_hz: float = 0.0
+    mpc_wrench_weight: float = 0.0
+    release_unloaded: bool = False
+    release_reference_m: float = 0.0
 
     def validate(self) -> ControllerSettings:
         for name in ("joint_stiffness", "damping_time_s", "arm_frequency_hz",
@@ -354,8 +382,15 @@ class ControllerSettings:
                      "min_tracking_weight", "stance_leg_weight", "sphere_ridge",
                      "release_load_fraction", "swing_contact_ridge",
                      "swing_contact_weight", "sphere_force_cap_bw", "landing_weight",
-                     "landing_frequency_hz"):
+                     "landing_frequency_hz", "mpc_horizon_s", "mpc_com_frequency_hz",
+                     "mpc_angular_weight", "mpc_ridge", "mpc_contact_m", "mpc_weight",
+                     "mpc_orientation_hz", "mpc_wrench_weight", "release_reference_m"):
             check_number(name, getattr(self, name), "a finite non-negative number", low=0)
+        check_number("mpc_dt_s", self.mpc_dt_s, "a knot spacing between 1 ms and 0.2 s",
+                     low=0.001, high=0.2)
+        if not (isinstance(self.mpc_interval, int) and 1 <= self.mpc_interval <= 100):
+            raise ParameterError("mpc_interval", self.mpc_interval,
+                                 "a whole number of steps between 1 and 100")
         return self
 
     @property

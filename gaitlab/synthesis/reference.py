@@ -93,7 +93,9 @@ class ReferenceSettings:
     times the feet's position rows; 0: off -- the pelvis then takes up the feet's
     corrections, which on ``subject01_walk1`` drops the vertical GRF its kinematics
     imply from r 0.98 to 0.84 against the plates; on, 3: 0.98, but the default
-    controller does not yet walk that reference without help).
+    controller does not yet walk that reference without help; the opt-in momentum plan,
+    ``ControllerSettings.mpc_horizon_s``, does: ``docs/findings/resynthesis.md``,
+    round 4).
     """
 
     replant: bool = True

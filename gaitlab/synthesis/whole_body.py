@@ -327,9 +327,19 @@ class WholeBodyController:
         self._stance_n = 20.0 * ref_force_scale
         self._cap_n = st.sphere_force_cap_bw * self.mass * 9.81
         self._ref_cop = np.stack([smp.grf_cop[s] for s in SIDES], axis=1)
+        self._mpc = None
+        if st.mpc_horizon_s > 0:
+            from gaitlab.synthesis.momentum_mpc import MomentumPlanner
+
+            self._root_body = int(m.body_rootid[self.solver.pelvis])
+            self._mpc = MomentumPlanner(
+                ch, smp, st, float(m.body_subtreemass[self._root_body]), self._ref_f,
+                self._ref_f[:, :, 2] > self._stance_n, self.solver.foot_of,
+                self.solver.floor, st.contact_friction)
         # the compiled solve covers the default options (root dofs first)
         self._compiled = (st.compiled and rd.start == 0 and st.landing_weight == 0
-                          and st.torque_weight == 0
+                          and st.torque_weight == 0 and self._mpc is None
+                          and not st.release_unloaded
                           and st.force_weight == 0 and not st.cop_prior
                           and st.stance_leg_weight == 1.0)
         self._fjp, self._fjr, self._fjpd, self._fjrd = (np.zeros((2, 3, nv))
@@ -342,7 +352,8 @@ class WholeBodyController:
                               st.sphere_force_cap_bw * self.mass * 9.81,
                               st.contact_friction], float)
         self._ref_z = np.zeros((smp.n, self.solver.sids.size))
-        if st.landing_weight > 0:  # the landing rows' targets (unused otherwise)
+        if st.landing_weight > 0 or st.release_reference_m > 0:
+            # the landing rows' targets, the release's reference heights (else unused)
             dr = mujoco.MjData(m)
             for k in range(smp.n):  # the reference's sphere heights, once
                 dr.qpos[:] = smp.qpos[k]
@@ -626,6 +637,8 @@ class WholeBodyController:
             idx = nv + 3 * mine[:, None] + np.arange(3)
             x0[idx] = share[:, None] * self._ref_f[i, f]
             winv[idx] = 1.0 / w ** 2
+        if self._mpc is not None and na:
+            self._momentum_prior(d, i, pts, act, x0, winv)
         # constraints (soft): root dynamics, contact accelerations, foot totals, landing
         blocks_c, blocks_d, blocks_s = [], [], []
         cd = np.zeros((6, nx))
@@ -634,6 +647,7 @@ class WholeBodyController:
         blocks_c.append(cd)
         blocks_d.append(self.assist - h[rd])
         blocks_s.append(np.full(6, st.dynamics_weight))
+        rows_of = np.full((na, 3), -1)  # each sphere's contact rows (-1: none)
         if na:
             # a foot that touches while the reference swings it is not stopped dead
             # (that would take an impulse from the whole body): its rows are weak
@@ -647,6 +661,7 @@ class WholeBodyController:
                 blocks_d.append(-(st.contact_damping * (jc[on] @ d.qvel)
                                   + jdv3.reshape(-1)[on]))
                 blocks_s.append(wcs[on])
+                rows_of.reshape(-1)[on] = 6 + np.arange(int(on.sum()))
             if st.force_weight > 0:
                 cf = np.zeros((6, nx))
                 for f in (0, 1):
@@ -656,6 +671,21 @@ class WholeBodyController:
                 blocks_c.append(cf)
                 blocks_d.append(self._ref_f[i].reshape(-1))
                 blocks_s.append(np.full(6, st.force_weight))
+        if self._mpc is not None and na and st.mpc_wrench_weight > 0:
+            # the touching spheres' total force and moment about the centre of mass at
+            # the plan's: the posture is solved with the momentum's rate held
+            cw_ = np.zeros((6, nx))
+            r = pts[act] - self._mpc.plan_com
+            for c in range(3):
+                cw_[c, nv + c::3] = 1.0
+            sk = _skew(r)  # moment r x f = skew(r) f, per sphere
+            for j in range(na):
+                cw_[3:, nv + 3 * j:nv + 3 * j + 3] = sk[j] / 0.1
+            blocks_c.append(cw_)
+            pw = self._mpc.plan_wrench.copy()
+            pw[3:] /= 0.1
+            blocks_d.append(pw)
+            blocks_s.append(np.full(6, st.mpc_wrench_weight))
         if st.torque_weight > 0 and self.ff is not None:
             # the motor torques pulled towards the normalised feedforward: the
             # feedback is what the tracking and the balance need beyond it
@@ -682,7 +712,10 @@ class WholeBodyController:
         sinv = 1.0 / np.concatenate(blocks_s) ** 2
         cap = self._cap_n
         x = x0
-        for _ in range(2 * na + 1):  # active set: drop spheres that would pull, cap pushes
+        release = bool(st.release_unloaded and na)
+        released = np.zeros(na, bool)
+        held = np.zeros(na, bool)
+        for _ in range(3 * na + 1):  # active set: drop spheres that would pull, cap pushes
             cw = cmat * winv
             k = cw @ cmat.T
             k[np.diag_indices_from(k)] += sinv
@@ -691,11 +724,29 @@ class WholeBodyController:
             free = winv[nv + 2::3] > 0
             neg = np.flatnonzero((fz < -1e-9) & free)
             big = np.flatnonzero((fz > cap) & free)
-            if neg.size == 0 and big.size == 0:
+            back = np.zeros(0, int)
+            if release and released.any():
+                # a released sphere that would then accelerate into the floor (beyond
+                # the contact rows' damping) is held again
+                az = (jc[2::3] @ x[:nv] + jdv3[:, 2]
+                      + st.contact_damping * (jc[2::3] @ d.qvel))
+                back = np.flatnonzero(released & (az < -1e-6))
+            if neg.size == 0 and big.size == 0 and back.size == 0:
                 break
+            for j in back:
+                released[j], held[j] = False, True
+                rows = rows_of[j][rows_of[j] >= 0]
+                sinv[rows] = 1.0 / wcs[3 * j] ** 2
             for j in neg:
                 winv[nv + 3 * j:nv + 3 * j + 3] = 0.0
                 x0[nv + 3 * j:nv + 3 * j + 3] = 0.0
+                if release and not held[j] and (
+                        st.release_reference_m <= 0
+                        or self._ref_z[i, act[j]] - sol.floor > st.release_reference_m):
+                    # no force on it: not held still (its foot may roll; with
+                    # release_reference_m only where the reference lifts it too)
+                    released[j] = True
+                    sinv[rows_of[j][rows_of[j] >= 0]] = 1e12
             for j in big:
                 winv[nv + 3 * j + 2] = 0.0
                 x0[nv + 3 * j + 2] = cap
@@ -715,6 +766,33 @@ class WholeBodyController:
             for f in (0, 1):
                 force[f] = fc[foot == f].sum(axis=0)
         return gen[ch.dof_index], force
+
+    def _momentum_prior(self, d, i: int, pts: np.ndarray, act: np.ndarray,
+                        x0: np.ndarray, winv: np.ndarray) -> None:
+        """The touching spheres' force prior from the momentum plan
+        (:mod:`.momentum_mpc`), re-planned every ``mpc_interval`` steps: ``x0`` and
+        ``winv`` (the solve's prior and inverse squared weights) changed in place."""
+        import mujoco
+
+        mpc = self._mpc
+        nv = self.ch.model.nv
+        if i - mpc.last_step >= self.settings.mpc_interval or i < mpc.last_step:
+            mujoco.mj_subtreeVel(self.ch.model, d)
+            rb = self._root_body
+            com = d.subtree_com[rb].copy()
+            corr = None
+            if self.settings.mpc_orientation_hz > 0:
+                from gaitlab.synthesis.momentum_mpc import centroidal_inertia
+
+                # self._ev: the pelvis' orientation error (world), set by update()
+                corr = (2 * np.pi * self.settings.mpc_orientation_hz
+                        * centroidal_inertia(self.ch.model, d, com) @ self._ev)
+            mpc.solve(i, com, d.subtree_linvel[rb].copy(), d.subtree_angmom[rb].copy(),
+                      pts, pts[:, 2] - self.solver.floor < self.solver.margin, corr)
+        planned = mpc.plan_on[act]
+        idx = nv + 3 * np.flatnonzero(planned)[:, None] + np.arange(3)
+        x0[idx] = mpc.plan_force[act[planned]]
+        winv[idx] = 1.0 / max(self.settings.mpc_weight, 1e-6) ** 2
 
     def _root_assist(self, i: int, d, rot: np.ndarray, w_err: np.ndarray) -> None:
         """A weak PD on the pelvis pose (last resort, reported): world force, torque in the
