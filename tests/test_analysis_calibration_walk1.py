@@ -123,3 +123,30 @@ def test_static_and_calibration_together_are_refused(runs):
         AnalysisSettings(static=p["static"], calibration=cal).validate()
     with pytest.raises(ParameterError):
         AnalysisSettings(outputs="everything").validate()
+
+
+def test_motion_record_is_the_full_record_built_when_read(runs):
+    _, _, cal, _, with_cal, _, motion = runs
+    # outputs="motion" does not write model.json: its record is assembled when read,
+    # the same as the full analysis' but for what only the report computes
+    assert not isinstance(motion.model, dict)
+    lazy = dict(motion.model)
+    full = dict(with_cal.model)
+    assert lazy.pop("structure_comparison") is None
+    assert full.pop("structure_comparison") is not None
+    ls, fs = lazy.pop("settings"), full.pop("settings")
+    assert ls.pop("outputs") == "motion" and "outputs" not in fs
+    ls.pop("out_dir"), fs.pop("out_dir")
+    assert ls == fs
+    assert lazy.keys() == full.keys()
+    assert lazy["assumptions"] == full["assumptions"]
+    assert lazy["skeleton"] == full["skeleton"] and lazy["segments"] == full["segments"]
+    assert lazy["reconstruction_error_cm"] == full["reconstruction_error_cm"]
+    # the subject is resolved once per calibration and set of givens
+    from gaitlab.model.body_model import resolve_subject
+
+    givens = dict(gender=None, height_m=None, mass_kg=None, file_height_m=None,
+                  file_mass_kg=None)
+    assert cal.subject(**givens) is cal.subject(**givens)
+    assert cal.subject(**givens) == resolve_subject(cal.limb_lengths, **givens)
+    assert cal.subject(**givens).stature_m == motion.body.subject.stature_m

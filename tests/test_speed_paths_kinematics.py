@@ -197,3 +197,35 @@ def test_constant_steps_equal_their_parameters():
     steps = [(S._P_X, zero), (S._P_X.T @ S._P_Y, zero), (S._P_Y.T, zero),
              (S.OPENSIM_GROUND, zero)]
     assert S._CONSTANT_STEPS == tuple(kk_from_rotation(*s) for s in steps)
+
+
+def test_constant_parts_kernel_equals_its_python_source_and_the_scalar_constants(walk):
+    from gaitlab.model._fk_kernel import constant_parts
+    from gaitlab.model.skeleton import _kk_constant_floats
+
+    rng = np.random.default_rng(5)
+    frames = [f for res in (walk.angles, walk.other_angles) for f in res.skeleton.frames]
+    params = np.array([(f.gamma, f.b, f.alpha, f.d, f.theta, f.r) for f in frames])
+    # and random ones, with signed zeros and right angles
+    extra = rng.normal(size=(40, 6))
+    extra[::3, 0] = -0.0
+    extra[1::3, 2] = np.pi / 2
+    extra[2::3, 3:] = 0.0
+    params = np.concatenate([params, extra])
+    k = params.shape[0]
+    out_c = (np.empty((k, 3, 3)), np.empty((k, 3)))
+    out_p = (np.empty((k, 3, 3)), np.empty((k, 3)))
+    constant_parts(params, *out_c)
+    constant_parts.py_func(params, *out_p)
+    for a, b in zip(out_c, out_p, strict=True):
+        assert a.tobytes() == b.tobytes()  # the same bits, signed zeros included
+    scalar = [_kk_constant_floats(*row) for row in params.tolist()]
+    assert out_c[0].tobytes() == np.array([r for r, _ in scalar]).tobytes()
+    assert out_c[1].tobytes() == np.array([p for _, p in scalar]).tobytes()
+    # a skeleton's blocks are these
+    sk = walk.angles.skeleton
+    rot, off = sk._constant_blocks
+    assert rot.shape == (len(sk.frames), 3, 3) and off.shape == (len(sk.frames), 3)
+    assert rot.tobytes() == np.array([_kk_constant_floats(f.gamma, f.b, f.alpha, f.d,
+                                                          f.theta, f.r)[0]
+                                      for f in sk.frames]).tobytes()

@@ -23,6 +23,7 @@ gender, static calibration, joint widths) is listed in ``model.json["assumptions
 from __future__ import annotations
 
 import time as time_module
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -125,7 +126,8 @@ class AnalysisSettings:
     write -- joint_angles.mot and the inverse_dynamics*.sto files -- with nothing
     computed for the report alone (the other structure's comparison, the estimate's
     checks and comparisons against the plates, summary.json); the result's ``model``
-    then has no structure comparison and ``other_angles`` is None.
+    then has no structure comparison (and is assembled when first read) and
+    ``other_angles`` is None.
     osim_model: a scaled OpenSim model (.osim) of the subject: the generalized forces of
     its hip, knee and ankle joints are then taken in the model's joint
     definitions -- the model placed on the markers by inverse kinematics,
@@ -227,7 +229,9 @@ class AnalysisResult:
     velocities / accelerations: their first and second time derivatives (deg/s, deg/s²;
     m/s, m/s²); segment_*: per segment, canonical lab axes, from the skeleton's forward
     kinematics: ``rotation (n, 3, 3)``, ``com (n, 3)`` m, linear and angular velocity and
-    acceleration ``(n, 3)``.  model: the content of model.json; files: what was written.
+    acceleration ``(n, 3)``.  model: the content of model.json (with
+    ``outputs="motion"``, which does not write it, a read-only mapping built when first
+    read); files: what was written.
     """
 
     source: str
@@ -252,7 +256,7 @@ class AnalysisResult:
     segment_angular_velocity: dict[str, np.ndarray]
     segment_angular_acceleration: dict[str, np.ndarray]
     assumptions: tuple[str, ...]
-    model: dict[str, Any]
+    model: Mapping[str, Any]
     files: dict[str, str] = field(default_factory=dict)
     dynamics: Any = None
     summary: dict[str, Any] = field(default_factory=dict)
@@ -268,6 +272,39 @@ class AnalysisResult:
                             self.segment_com_velocity, self.segment_com_acceleration,
                             self.segment_angular_velocity, self.segment_angular_acceleration,
                             self.assumptions, self.foot_tips)
+
+
+class _LazyRecord(Mapping[str, Any]):
+    """A read-only mapping whose content ``build()`` makes when it is first read.
+
+    The analysis' record (model.json's content) takes ~0.7 ms to assemble (the skeleton's
+    and segments' dictionaries, the reconstruction errors): an analysis that does not
+    write model.json (``outputs="motion"``) leaves that to whoever reads it.
+    """
+
+    __slots__ = ("_build", "_data")
+
+    def __init__(self, build: Callable[[], dict[str, Any]]):
+        self._build: Callable[[], dict[str, Any]] | None = build
+        self._data: dict[str, Any] | None = None
+
+    def _content(self) -> dict[str, Any]:
+        if self._data is None:
+            assert self._build is not None
+            self._data, self._build = self._build(), None
+        return self._data
+
+    def __getitem__(self, key: str) -> Any:
+        return self._content()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._content())
+
+    def __len__(self) -> int:
+        return len(self._content())
+
+    def __repr__(self) -> str:
+        return repr(self._content())
 
 
 def _body_motion(body: BodyModel, time, rate, centres: CentreSet, rots, origins, com, vel,
@@ -575,10 +612,11 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     yield Progress(0.25, "subject")
     subject_notes_at = len(assumptions)
     meta = capture.metadata
-    subject = resolve_subject(
-        cal.limb_lengths if cal is not None else _limb_lengths(cs),
-        gender=settings.gender, height_m=settings.height_m, mass_kg=settings.mass_kg,
-        file_height_m=meta.height_m, file_mass_kg=meta.mass_kg)
+    givens = dict(gender=settings.gender, height_m=settings.height_m,
+                  mass_kg=settings.mass_kg, file_height_m=meta.height_m,
+                  file_mass_kg=meta.mass_kg)
+    subject = (cal.subject(**givens) if cal is not None  # resolved once per calibration
+               else resolve_subject(_limb_lengths(cs), **givens))
     riding = _riding_geometry(subject, cs)
     t_model += time_module.perf_counter() - clock
 
@@ -688,56 +726,63 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     assumptions.extend(mot_notes)
     assumptions.extend(n for n in body.notes if n not in assumptions)
 
-    err = ja.error_cm()
-    err_max = ja.error_max_cm()
-    leg_diff = [v for k, v in diff.items() if k.split("_")[0] in ("thigh", "shank", "foot")]
-    model: dict[str, Any] = {
-        "gaitlab_version": __version__,
-        "input": {
-            "path": source, "sha256": meta.sha256, "format": meta.file_format,
-            "frames": int(len(time)), "rate_hz": rate,
-            "lab_frame": {"vertical": lab.vertical_axis, "progression": lab.progression_axis,
-                          "treadmill": lab.treadmill, "method": lab.method},
-            "static": (cal.source if cal is not None else None),
-            "grf": (None if settings.grf is None else str(settings.grf)),
-        },
-        "settings": settings.to_dict(),
-        "markerset": {**ms.to_dict(), "how_chosen": how, "score": round(score, 3),
-                      "bound": ms.bind(capture.markers.labels)},
-        "centres": dict(cs.methods),
-        "missing_centres": {k: list(v) for k, v in cs.missing.items()},
-        "calibrated_landmarks": dict(cs.calibrated),
-        "subject": subject.to_dict(),
-        "total_segment_mass_kg": round(body.total_segment_mass_kg, 4),
-        "segments": segment_dicts(body.segments),
-        "skeleton": ja.skeleton.to_dict(),
-        "axial_rotation": {k: v for k, v in ja.frames.axial.items()},
-        "reconstruction_error_cm": _round(err),
-        "reconstruction_error_max_cm": _round(err_max),
-        "structure_comparison": None if ja_other is None else {
-            "structures": [settings.dof, other],
-            "per_limb_difference_cm": _round(diff),
-            "mean_difference_cm": round(float(np.mean(list(diff.values()))), 3)
-            if diff else None,
-            "mean_leg_difference_cm": round(float(np.mean(leg_diff)), 3) if leg_diff
-            else None,
-            "other_reconstruction_error_cm": _round(ja_other.error_cm()),
-        },
-        "filter": (None if frep is None else {"description": frep.describe(),
-                                               "cutoff_hz": frep.cutoff_hz,
-                                               "order": frep.order}),
-        "gaps": [g.to_dict() for g in gaps.gaps],
-        "assumptions": assumptions,
-        "notes": list(ja.notes),
-        "motion_file": {
-            "file": "joint_angles.mot", "in_degrees": True, "columns": columns,
-            "rows": int(keep.sum()), "frames_left_out": int((~keep).sum()),
-            "ground": "OpenSim ground: x forwards, y up, z right; origin the lab's",
-            "ground_axes_in_file_axes": np.round(ground_in_original, 6).tolist(),
-        },
-    }
-    if model_use is not None:
-        model["osim_model"] = model_use[1]
+    def record() -> dict[str, Any]:
+        """model.json's record (read when it is built: every value it takes is final)."""
+        err = ja.error_cm()
+        err_max = ja.error_max_cm()
+        leg_diff = [v for k, v in diff.items()
+                    if k.split("_")[0] in ("thigh", "shank", "foot")]
+        doc: dict[str, Any] = {
+            "gaitlab_version": __version__,
+            "input": {
+                "path": source, "sha256": meta.sha256, "format": meta.file_format,
+                "frames": int(len(time)), "rate_hz": rate,
+                "lab_frame": {"vertical": lab.vertical_axis, "progression": lab.progression_axis,
+                              "treadmill": lab.treadmill, "method": lab.method},
+                "static": (cal.source if cal is not None else None),
+                "grf": (None if settings.grf is None else str(settings.grf)),
+            },
+            "settings": settings.to_dict(),
+            "markerset": {**ms.to_dict(), "how_chosen": how, "score": round(score, 3),
+                          "bound": ms.bind(capture.markers.labels)},
+            "centres": dict(cs.methods),
+            "missing_centres": {k: list(v) for k, v in cs.missing.items()},
+            "calibrated_landmarks": dict(cs.calibrated),
+            "subject": subject.to_dict(),
+            "total_segment_mass_kg": round(body.total_segment_mass_kg, 4),
+            "segments": segment_dicts(body.segments),
+            "skeleton": ja.skeleton.to_dict(),
+            "axial_rotation": {k: v for k, v in ja.frames.axial.items()},
+            "reconstruction_error_cm": _round(err),
+            "reconstruction_error_max_cm": _round(err_max),
+            "structure_comparison": None if ja_other is None else {
+                "structures": [settings.dof, other],
+                "per_limb_difference_cm": _round(diff),
+                "mean_difference_cm": round(float(np.mean(list(diff.values()))), 3)
+                if diff else None,
+                "mean_leg_difference_cm": round(float(np.mean(leg_diff)), 3) if leg_diff
+                else None,
+                "other_reconstruction_error_cm": _round(ja_other.error_cm()),
+            },
+            "filter": (None if frep is None else {"description": frep.describe(),
+                                                   "cutoff_hz": frep.cutoff_hz,
+                                                   "order": frep.order}),
+            "gaps": [g.to_dict() for g in gaps.gaps],
+            "assumptions": assumptions,
+            "notes": list(ja.notes),
+            "motion_file": {
+                "file": "joint_angles.mot", "in_degrees": True, "columns": columns,
+                "rows": int(keep.sum()), "frames_left_out": int((~keep).sum()),
+                "ground": "OpenSim ground: x forwards, y up, z right; origin the lab's",
+                "ground_axes_in_file_axes": np.round(ground_in_original, 6).tolist(),
+            },
+        }
+        if model_use is not None:
+            doc["osim_model"] = model_use[1]
+        return doc
+
+    # outputs="motion" does not write model.json: its record is built only when read
+    model: Mapping[str, Any] = record() if report else _LazyRecord(record)
     files: dict[str, str] = {}
     summary: dict[str, Any] = {}
     if settings.out_dir is not None:

@@ -30,6 +30,7 @@ import numpy as np
 
 from gaitlab.capture.model import Capture, Markers
 from gaitlab.kinematics.joint_angles import StaticGeometry, static_geometry
+from gaitlab.model.body_model import Subject, resolve_subject
 from gaitlab.model.joint_centres import CentreSet, compute_centres
 from gaitlab.model.markersets import MarkerSet, choose_markerset, load_markerset
 from gaitlab.model.skeleton import TOPOLOGY
@@ -50,7 +51,8 @@ class Calibration:
     None: unfiltered): the preparation of its markers; centres: its articular centres
     (``compute_centres(..., static=True)``); limb_lengths: segment -> median length, m
     (what the stature is estimated from).  :meth:`geometry` gives the rest posture and
-    geometry per structure (38 or 26 dofs), computed on first use and kept.
+    geometry per structure (38 or 26 dofs), computed on first use and kept, and
+    :meth:`subject` the subject resolved from those lengths, kept per set of givens.
     """
 
     source: str
@@ -62,6 +64,7 @@ class Calibration:
     centres: CentreSet
     limb_lengths: dict[str, float]
     _geometry: dict[int, StaticGeometry] = field(default_factory=dict, repr=False)
+    _subjects: dict[tuple, Subject] = field(default_factory=dict, repr=False)
 
     def geometry(self, structure: int) -> StaticGeometry:
         """The static rest posture and geometry for ``structure`` (38 or 26)."""
@@ -70,6 +73,24 @@ class Calibration:
             geo = static_geometry(self.centres, structure)
             self._geometry[structure] = geo
         return geo
+
+    def subject(self, *, gender: str | None, height_m: float | None,
+                mass_kg: float | None, file_height_m: float | None,
+                file_mass_kg: float | None) -> Subject:
+        """:func:`~gaitlab.model.body_model.resolve_subject` of this calibration's limb
+        lengths and these givens (gender, stature m, mass kg: the user's and the file's),
+        resolved once per set of givens (the stature estimate depends on nothing else).
+        The givens an analysis passes are validated values (a stature of 0.5-2.6 m, a
+        mass of 10-300 kg; the file's used only when non-zero), so equal keys give
+        equal subjects."""
+        key = (gender, height_m, mass_kg, file_height_m, file_mass_kg)
+        subject = self._subjects.get(key)
+        if subject is None:
+            subject = resolve_subject(self.limb_lengths, gender=gender, height_m=height_m,
+                                      mass_kg=mass_kg, file_height_m=file_height_m,
+                                      file_mass_kg=file_mass_kg)
+            self._subjects[key] = subject
+        return subject
 
     def fits(self, markerset: MarkerSet, max_gap_s: float, cutoff_hz: float | None) -> bool:
         """Whether this calibration is the one an analysis with these would compute."""

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["segment_poses"]
+__all__ = ["constant_parts", "segment_poses"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -80,3 +80,35 @@ def segment_poses(q: np.ndarray, antecedent: np.ndarray, sigma: np.ndarray,
                                            + rw[k, i, 1] * seg_offset[s, 1, j]
                                            + rw[k, i, 2] * seg_offset[s, 2, j])
                 out_pos[s, t, i] = pw[k, i]
+
+
+@njit(cache=True, error_model="numpy")
+def constant_parts(params: np.ndarray, rot: np.ndarray, off: np.ndarray
+                   ) -> None:  # pragma: no cover - compiled
+    """Every DH frame's constant rotation ``rot[k]`` ``(3, 3)`` and offset ``off[k]``
+    ``(3,)`` (m) from its parameters ``params[k] = (gamma, b, alpha, d, theta, r)``
+    (rad, m): :func:`gaitlab.model.skeleton._kk_constant_floats` frame by frame, the
+    same operations in the same order (so the same values, signed zeros included).
+    Written into ``rot`` ``(k, 3, 3)`` and ``off`` ``(k, 3)``."""
+    for k in range(params.shape[0]):
+        gamma, b, alpha = params[k, 0], params[k, 1], params[k, 2]
+        d, theta, r = params[k, 3], params[k, 4], params[k, 5]
+        cg, sg = math.cos(gamma), math.sin(gamma)
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        ct, st = math.cos(theta), math.sin(theta)
+        # Rz(gamma) Rx(alpha): its columns a0, a1, a2
+        a0x, a0y, a0z = cg, sg, 0.0
+        a1x, a1y, a1z = -sg * ca, cg * ca, sa
+        a2x, a2y, a2z = sg * sa, -cg * sa, ca
+        rot[k, 0, 0] = a0x * ct + a1x * st
+        rot[k, 0, 1] = a1x * ct - a0x * st
+        rot[k, 0, 2] = a2x
+        rot[k, 1, 0] = a0y * ct + a1y * st
+        rot[k, 1, 1] = a1y * ct - a0y * st
+        rot[k, 1, 2] = a2y
+        rot[k, 2, 0] = a0z * ct + a1z * st
+        rot[k, 2, 1] = a1z * ct - a0z * st
+        rot[k, 2, 2] = a2z
+        off[k, 0] = d * cg + r * a2x
+        off[k, 1] = d * sg + r * a2y
+        off[k, 2] = b + r * a2z

@@ -387,11 +387,19 @@ class Skeleton:
 
     @functools.cached_property
     def _constant_blocks(self) -> tuple[np.ndarray, np.ndarray]:
-        """:attr:`_constant_parts` as two blocks, ``(frames, 3, 3)`` and ``(frames, 3)``."""
-        parts = [_kk_constant_floats(f.gamma, f.b, f.alpha, f.d, f.theta, f.r)
-                 for f in self.frames]
-        return (np.array([r for r, _ in parts], dtype=float).reshape(-1, 3, 3),
-                np.array([p for _, p in parts], dtype=float).reshape(-1, 3))
+        """:attr:`_constant_parts` as two blocks, ``(frames, 3, 3)`` and ``(frames, 3)``:
+        :func:`_kk_constant_floats` of every frame, compiled (~5 us a frame in Python,
+        ~40 frames a skeleton; the same values)."""
+        from gaitlab.model._fk_kernel import constant_parts
+
+        # one flat list of the parameters (a nested list costs numpy ~10x more to read)
+        params = np.array([v for f in self.frames
+                           for v in (f.gamma, f.b, f.alpha, f.d, f.theta, f.r)],
+                          dtype=float).reshape(-1, 6)
+        rot = np.empty((params.shape[0], 3, 3))
+        off = np.empty((params.shape[0], 3))
+        constant_parts(params, rot, off)
+        return rot, off
 
     def forward_kinematics(self, q: np.ndarray) -> tuple[dict[str, np.ndarray],
                                                          dict[str, np.ndarray]]:
