@@ -229,3 +229,35 @@ def test_constant_parts_kernel_equals_its_python_source_and_the_scalar_constants
     assert rot.tobytes() == np.array([_kk_constant_floats(f.gamma, f.b, f.alpha, f.d,
                                                           f.theta, f.r)[0]
                                       for f in sk.frames]).tobytes()
+
+
+def test_geometry_with_a_static_geometry_is_the_motion_geometry_with_its_legs(walk,
+                                                                              shared_data):
+    from gaitlab.analysis.calibration import calibrate
+    from gaitlab.io import read_capture
+
+    d = shared_data / "opensim-gait2354"
+    cal = calibrate(d / "subject01_static.trc",
+                    trial_labels=read_capture(d / "subject01_walk1.trc").markers.labels)
+    for ja in (walk.angles, walk.other_angles):
+        known = cal.geometry(ja.skeleton.structure)
+        off, pts, lens = J.geometry(ja.frames, walk.centres)
+        # what reconstruct did with the motion's means: the static pelvis and legs over them
+        for spec in J.TOPOLOGY:
+            if spec.parent in J._LEG_GEOMETRY and spec.name in known.offsets:
+                off[spec.name] = known.offsets[spec.name]
+        for seg in J._LEG_GEOMETRY:
+            pts[seg] = {**pts.get(seg, {}), **known.points.get(seg, {})}
+        lens.update({k: v for k, v in known.lengths.items() if k in J._LEG_GEOMETRY})
+        off2, pts2, lens2 = J.geometry(ja.frames, walk.centres, known)
+        assert list(off2) == [k for k in off if k in off2]
+        assert list(lens2) == [k for k in lens if k in lens2]
+        for k, v in off2.items():
+            assert v.tobytes() == off[k].tobytes(), k
+        for k, v in lens2.items():
+            assert v == lens[k] or (np.isnan(v) and np.isnan(lens[k])), k
+        for seg, own in pts2.items():
+            merged = {**own, **known.points.get(seg, {})} if seg in J._LEG_GEOMETRY else own
+            assert list(merged) == list(pts[seg]), seg
+            for k, v in merged.items():
+                assert v.tobytes() == pts[seg][k].tobytes(), (seg, k)

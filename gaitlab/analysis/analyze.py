@@ -23,7 +23,7 @@ gender, static calibration, joint widths) is listed in ``model.json["assumptions
 from __future__ import annotations
 
 import time as time_module
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -45,6 +45,7 @@ from gaitlab.kinematics.joint_angles import (
     supported,
 )
 from gaitlab.kinematics.segment_derivatives import segment_derivatives
+from gaitlab.lazy import LazyMapping
 from gaitlab.model import anthropometry as anth
 from gaitlab.model.body_model import BodyModel, build_body_model, resolve_subject, segment_dicts
 from gaitlab.model.joint_centres import CentreSet, compute_centres
@@ -272,39 +273,6 @@ class AnalysisResult:
                             self.segment_com_velocity, self.segment_com_acceleration,
                             self.segment_angular_velocity, self.segment_angular_acceleration,
                             self.assumptions, self.foot_tips)
-
-
-class _LazyRecord(Mapping[str, Any]):
-    """A read-only mapping whose content ``build()`` makes when it is first read.
-
-    The analysis' record (model.json's content) takes ~0.7 ms to assemble (the skeleton's
-    and segments' dictionaries, the reconstruction errors): an analysis that does not
-    write model.json (``outputs="motion"``) leaves that to whoever reads it.
-    """
-
-    __slots__ = ("_build", "_data")
-
-    def __init__(self, build: Callable[[], dict[str, Any]]):
-        self._build: Callable[[], dict[str, Any]] | None = build
-        self._data: dict[str, Any] | None = None
-
-    def _content(self) -> dict[str, Any]:
-        if self._data is None:
-            assert self._build is not None
-            self._data, self._build = self._build(), None
-        return self._data
-
-    def __getitem__(self, key: str) -> Any:
-        return self._content()[key]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._content())
-
-    def __len__(self) -> int:
-        return len(self._content())
-
-    def __repr__(self) -> str:
-        return repr(self._content())
 
 
 def _body_motion(body: BodyModel, time, rate, centres: CentreSet, rots, origins, com, vel,
@@ -781,8 +749,9 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
             doc["osim_model"] = model_use[1]
         return doc
 
-    # outputs="motion" does not write model.json: its record is built only when read
-    model: Mapping[str, Any] = record() if report else _LazyRecord(record)
+    # outputs="motion" does not write model.json: its record (~0.7 ms: the skeleton's
+    # and segments' dictionaries, the reconstruction errors) is built only when read
+    model: Mapping[str, Any] = record() if report else LazyMapping(record)
     files: dict[str, str] = {}
     summary: dict[str, Any] = {}
     if settings.out_dir is not None:

@@ -36,11 +36,13 @@ markers give it.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gaitlab.kinematics import _kernels
+from gaitlab.lazy import LazyMapping
 from gaitlab.model import _soa as soa
 from gaitlab.model.joint_centres import CentreSet
 from gaitlab.model.skeleton import (
@@ -471,7 +473,9 @@ class JointAngles:
     :func:`solve_frames` needs to solve further frames of the same subject (per-frame
     work only: ``solve_frames(cs, structure, ja.rest, ja.child_offsets)`` then
     :func:`joint_variables`).  pose: ``skeleton.forward_kinematics(q)``, the segments'
-    rotations and origins (m) the reconstruction error was measured with.
+    rotations and origins (m) the reconstruction error was measured with.  fk_points:
+    the skeleton's points at ``pose``, ``name -> (n, 3)`` m; :func:`reconstruct` gives
+    it and ``error_m`` as mappings computed when first read.
     """
 
     time: np.ndarray
@@ -479,8 +483,8 @@ class JointAngles:
     q: np.ndarray
     frames: SegmentFrames
     coordinates: dict[str, np.ndarray]
-    error_m: dict[str, np.ndarray]
-    fk_points: dict[str, np.ndarray]
+    error_m: Mapping[str, np.ndarray]
+    fk_points: Mapping[str, np.ndarray]
     notes: tuple[str, ...] = field(default_factory=tuple)
     rest: dict[str, np.ndarray] = field(default_factory=dict)
     child_offsets: dict[str, dict[str, np.ndarray]] | None = None
@@ -520,6 +524,8 @@ class JointAngles:
 
 #: Segments whose geometry a static trial gives (the others keep the motion's).
 _LEG_GEOMETRY = ("pelvis", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l")
+#: Joint -> its parent segment.
+_PARENT = {spec.name: spec.parent for spec in TOPOLOGY}
 
 #: Limb -> the centre at its distal end whose reconstruction error is reported.
 LIMB_ENDS = {
@@ -577,42 +583,79 @@ def _local_means(rot: np.ndarray, origin: np.ndarray, points: list[np.ndarray]
             for k in range(len(points))]
 
 
-def geometry(frames: SegmentFrames, cs: CentreSet) -> tuple[
+def geometry(frames: SegmentFrames, cs: CentreSet,
+             known: StaticGeometry | None = None) -> tuple[
         dict[str, np.ndarray], dict[str, dict[str, np.ndarray]], dict[str, float]]:
-    """Joint offsets in parent axes, segment points in own axes, lengths: frame means."""
+    """Joint offsets in parent axes, segment points in own axes, lengths: frame means.
+
+    known: a static geometry whose pelvis and legs replace the motion's (as
+    :func:`reconstruct` takes them): its offsets, points and lengths of those segments
+    are taken from it, in their places, instead of averaged over the motion (each mean
+    is its own point's, so the others are the same).
+    """
+    taken = _LegGeometry(known)
     offsets: dict[str, np.ndarray] = {}
     points: dict[str, dict[str, np.ndarray]] = {s: {} for s in frames.rotation}
     lengths: dict[str, float] = {}
-    # segment -> the points to average in its axes: (offset joint or None, name, point)
-    wanted: dict[str, list[tuple[str | None, str, np.ndarray]]] = {}
+    # segment -> the points to average in its axes: (offset joint or None, name, point,
+    # whether ``known`` gives it)
+    wanted: dict[str, list[tuple[str | None, str, np.ndarray, bool]]] = {}
     spans: list[tuple[str, str, str]] = []  # (segment, distal centre, proximal centre)
     with np.errstate(invalid="ignore"):
         for spec in TOPOLOGY:
             if spec.centre in cs.centres:
                 wanted.setdefault(spec.parent, []).append(
-                    (spec.name, spec.centre, cs.centres[spec.centre]))
+                    (spec.name, spec.centre, cs.centres[spec.centre],
+                     taken.point(spec.parent, spec.centre) and taken.offset(spec.name)))
             if spec.distal and spec.distal in cs.centres and spec.centre in cs.centres:
                 wanted.setdefault(spec.child, []).append(
-                    (None, spec.distal, cs.centres[spec.distal]))
+                    (None, spec.distal, cs.centres[spec.distal],
+                     taken.point(spec.child, spec.distal)))
                 spans.append((spec.child, spec.distal, spec.centre))
-        if spans:
+        measured = [sp for sp in spans if not taken.length(sp[0])]
+        means = iter(())
+        if measured:
             # every segment's mean length in one norm and one mean (each row of the
             # stack reduced as its own array would be)
-            d = stack([cs.centres[a] - cs.centres[b] for _, a, b in spans])
-            means = np.nanmean(np.linalg.norm(d, axis=2), axis=1)
-            for (child, _, _), v in zip(spans, means, strict=True):
-                lengths[child] = float(v)
+            d = stack([cs.centres[a] - cs.centres[b] for _, a, b in measured])
+            means = iter(np.nanmean(np.linalg.norm(d, axis=2), axis=1))
+        for child, _, _ in spans:
+            lengths[child] = known.lengths[child] if taken.length(child) else float(
+                next(means))
         for seg, start in cs.long_origins.items():
             if seg in frames.rotation:
-                wanted.setdefault(seg, []).append((None, "heel", start))
+                wanted.setdefault(seg, []).append((None, "heel", start,
+                                                   taken.point(seg, "heel")))
         for seg, jobs in wanted.items():
-            means = _local_means(frames.rotation[seg], frames.origin[seg],
-                                 [p for _, _, p in jobs])
-            for (joint, name, _), loc in zip(jobs, means, strict=True):
+            todo = [p for _, _, p, given in jobs if not given]
+            means = iter(_local_means(frames.rotation[seg], frames.origin[seg], todo)
+                         if todo else ())
+            for joint, name, _, given in jobs:
+                loc = known.points[seg][name] if given else next(means)
                 if joint is not None:
-                    offsets[joint] = loc
+                    offsets[joint] = known.offsets[joint] if given else loc
                 points[seg][name] = loc
     return offsets, points, lengths
+
+
+class _LegGeometry:
+    """Which of the pelvis' and legs' means :func:`reconstruct` takes from a static
+    geometry (``known``; None: none)."""
+
+    def __init__(self, known: StaticGeometry | None):
+        self.known = known
+
+    def point(self, seg: str, name: str) -> bool:
+        k = self.known
+        return k is not None and seg in _LEG_GEOMETRY and name in k.points.get(seg, {})
+
+    def offset(self, joint: str) -> bool:
+        k = self.known
+        return k is not None and joint in k.offsets and _PARENT[joint] in _LEG_GEOMETRY
+
+    def length(self, seg: str) -> bool:
+        k = self.known
+        return k is not None and seg in _LEG_GEOMETRY and seg in k.lengths
 
 
 @dataclass(frozen=True, eq=False)
@@ -700,7 +743,7 @@ def reconstruct(
         first = solve_frames(cs, structure, rest, only=("lumbar",))
         trunk_offsets = {"trunk": _segment_points(first, cs, "trunk")}
     frames = solve_frames(cs, structure, rest, trunk_offsets)
-    offsets, points, lengths = geometry(frames, cs)
+    offsets, points, lengths = geometry(frames, cs, static)
     geo_source = "averaged over the motion"
     if static is not None:
         # Pelvis and legs from the static trial; trunk, head and arms keep the motion's
@@ -755,9 +798,26 @@ def reconstruct(
     n = cs.n_frames
     q = joint_variables(skel, frames, cs)
 
-    # Reconstruction error: forward kinematics against the measured centres.
+    # Reconstruction error: forward kinematics against the measured centres.  The
+    # skeleton's points and the errors are made when first read (~0.35 ms: an analysis
+    # that writes no report and draws nothing never reads them).
     pose = skel.forward_kinematics(q)
-    fk = skel.points_of_pose(*pose)
+    fk = LazyMapping(lambda: skel.points_of_pose(*pose))
+    err = LazyMapping(lambda: _reconstruction_errors(fk, cs, frames))
+
+    coords = opensim_coordinates(skel, q, frames)
+    t = time if time is not None else np.arange(n) / cs.rate_hz
+    for spec in TOPOLOGY:
+        if spec.name in frames.axial and frames.kinds[spec.name] == "ball":
+            notes.append(f"{spec.name}: {frames.axial[spec.name]}")
+    return JointAngles(t, skel, q, frames, coords, err, fk, tuple(notes), rest,
+                       trunk_offsets, pose)
+
+
+def _reconstruction_errors(fk: Mapping[str, np.ndarray], cs: CentreSet,
+                           frames: SegmentFrames) -> dict[str, np.ndarray]:
+    """Limb -> ``(n,)`` distance (m) between the skeleton's distal centre ``fk`` and the
+    measured one, for the limbs that do not ride (and the head)."""
     err: dict[str, np.ndarray] = {}
     for limb, end in LIMB_ENDS.items():
         if limb in frames.riding and limb != "head":
@@ -769,14 +829,7 @@ def reconstruct(
                 err[limb] = _kernels.distances(np.asarray(a, float), np.asarray(b, float))
             else:
                 err[limb] = np.linalg.norm(a - b, axis=1)
-
-    coords = opensim_coordinates(skel, q, frames)
-    t = time if time is not None else np.arange(n) / cs.rate_hz
-    for spec in TOPOLOGY:
-        if spec.name in frames.axial and frames.kinds[spec.name] == "ball":
-            notes.append(f"{spec.name}: {frames.axial[spec.name]}")
-    return JointAngles(t, skel, q, frames, coords, err, fk, tuple(notes), rest,
-                       trunk_offsets, pose)
+    return err
 
 
 def joint_variables(skel: Skeleton, frames: SegmentFrames, cs: CentreSet) -> np.ndarray:
