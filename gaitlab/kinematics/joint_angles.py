@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gaitlab.frozen import make_frozen
 from gaitlab.kinematics import _kernels
 from gaitlab.lazy import LazyMapping
 from gaitlab.model import _soa as soa
@@ -788,8 +789,9 @@ def reconstruct(
         else:
             coords = ()
         reason = frames.riding.get(spec.child, "") if ride else ""
-        joints.append(SkeletonJoint(spec, spec.name, spec.parent, spec.child, kind, off,
-                                    r_rest, coords, ride and spec.kind38 != "fixed", reason))
+        joints.append(make_frozen(SkeletonJoint, spec, spec.name, spec.parent, spec.child,
+                                  kind, off, r_rest, coords, ride and spec.kind38 != "fixed",
+                                  reason))
     for j in joints:
         if j.riding:
             notes.append(f"{j.child} rides rigidly on {j.parent}: {j.reason}")

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from gaitlab.errors import GaitlabError, ParameterError
+from gaitlab.frozen import make_frozen
 from gaitlab.resources import resource_path
 
 __all__ = [
@@ -258,7 +259,8 @@ def cylinder_inertia(mass_kg: float, length_m: float, radius_m: float) -> np.nda
     """
     i_long = mass_kg * radius_m**2 / 2.0
     i_trans = mass_kg * (3.0 * radius_m**2 + length_m**2) / 12.0
-    return np.diag([i_trans, i_trans, i_long])
+    # np.diag([i_trans, i_trans, i_long]) written out (the same array, ~2x faster)
+    return np.array([[i_trans, 0.0, 0.0], [0.0, i_trans, 0.0], [0.0, 0.0, i_long]])
 
 
 def de_leva_inertia(
@@ -331,6 +333,17 @@ class SegmentParameters:
         }
 
 
+@lru_cache(maxsize=256)
+def _source_text(row: DeLevaRow, how: str) -> str:
+    """The report line of :func:`segment_parameters` for ``row`` (its text depends on
+    the row and the inertia model only: made once each, not for every segment)."""
+    return (
+        f"de Leva (1996) table 4, {row.gender} {row.kind} ({row.origin} to {row.end}): "
+        f"mass {100 * row.mass_fraction:.2f} % of body mass, CoM at "
+        f"{100 * row.com_fraction:.2f} % of length from {row.origin}; inertia: {how}"
+    )
+
+
 def segment_parameters(
     kind: str,
     length_m: float,
@@ -372,27 +385,11 @@ def segment_parameters(
         tensor = de_leva_inertia(kind, length, body_mass, gender)
         how = "de Leva's radii of gyration"
     tensor.setflags(write=False)
-    source = (
-        f"de Leva (1996) table 4, {row.gender} {row.kind} ({row.origin} to {row.end}): "
-        f"mass {100 * row.mass_fraction:.2f} % of body mass, CoM at "
-        f"{100 * row.com_fraction:.2f} % of length from {row.origin}; inertia: {how}"
-    )
-    return SegmentParameters(
-        kind=row.kind,
-        gender=row.gender,
-        mass_kg=mass,
-        length_m=length,
-        com_from_proximal_m=row.com_fraction * length,
-        inertia_com=tensor,
-        radius_m=radius,
-        source=source,
-        mass_fraction=row.mass_fraction,
-        com_fraction=row.com_fraction,
-        origin=row.origin,
-        end=row.end,
-        inertia_model=inertia,
-        density_kg_m3=density,
-    )
+    # SegmentParameters(kind=row.kind, gender=row.gender, ...), every field in order
+    return make_frozen(
+        SegmentParameters, row.kind, row.gender, mass, length, row.com_fraction * length,
+        tensor, radius, _source_text(row, how), row.mass_fraction, row.com_fraction,
+        row.origin, row.end, inertia, density)
 
 
 @dataclass(frozen=True)

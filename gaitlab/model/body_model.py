@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from gaitlab.frozen import make_frozen
 from gaitlab.model import anthropometry as anth
 from gaitlab.model.skeleton import SEGMENT_KINDS, Skeleton
 
@@ -340,8 +341,8 @@ def build_body_model(skeleton: Skeleton, subject: Subject,
         if name in riding:
             # its geometry is the neutral posture estimated from the stature
             src = "stature"
-        segs.append(SegmentModel(name, j.parent, kind, length, src, float(mass), com,
-                                 inertia, j.riding, source, float(frac)))
+        segs.append(make_frozen(SegmentModel, name, j.parent, kind, length, src,
+                                float(mass), com, inertia, j.riding, source, float(frac)))
         if src.startswith("stature"):
             notes.append(f"{name}: length {length:.3f} m from de Leva's proportions for the "
                          f"stature {h:.3f} m (no markers)")

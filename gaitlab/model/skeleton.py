@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gaitlab.frozen import make_frozen
 from gaitlab.model import _soa as soa
 from gaitlab.stacking import stack
 
@@ -571,8 +572,8 @@ def build_skeleton(
         if coord is not None:
             ci = len(coords)
             coords.append(coord)
-        frames.append(DHFrame(len(frames), ante, sigma, g, b, a, d, th, r, ci, joint,
-                              segment, seg_off))
+        frames.append(make_frozen(DHFrame, len(frames), ante, sigma, g, b, a, d, th, r, ci,
+                                  joint, segment, seg_off))
         return len(frames) - 1
 
     eye = np.eye(3)
