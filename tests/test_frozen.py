@@ -7,6 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+from gaitlab.dynamics.body_motion import SegmentMotion
+from gaitlab.dynamics.newton_euler import JointLoad
 from gaitlab.frozen import make_frozen
 from gaitlab.model.anthropometry import SegmentParameters, segment_parameters
 from gaitlab.model.body_model import SegmentModel
@@ -36,6 +38,14 @@ def test_make_frozen_is_the_init():
     s = ("thigh_r", "pelvis", "thigh", 0.4, "markers", 7.0, np.zeros(3), np.eye(3), False,
          "de Leva", 0.1)
     _same(make_frozen(SegmentModel, *s), SegmentModel(*s))
+    rng = np.random.default_rng(0)
+    rot, v = np.broadcast_to(np.eye(3), (4, 3, 3)), rng.normal(size=(4, 3))
+    jl = ("knee_r", "thigh_r", "shank_r", v, v + 1, v + 2, rot, rot)
+    a, b = make_frozen(JointLoad, *jl), JointLoad(*jl)
+    _same(a, b)
+    assert a.force_in_child.tobytes() == b.force_in_child.tobytes()  # cached properties
+    sm = ("shank_r", "thigh_r", "shank", 3.0, np.eye(3), rot, v, v, v, v, v, "knee_r", v)
+    _same(make_frozen(SegmentMotion, *sm), SegmentMotion(*sm))
     p = segment_parameters("thigh", 0.41, 72.6, "male")
     _same(p, SegmentParameters(**{f.name: getattr(p, f.name)
                                   for f in dataclasses.fields(p)}))

@@ -33,6 +33,7 @@ import numpy as np
 from gaitlab import __version__
 from gaitlab.capture.model import Capture, LabFrame, Markers
 from gaitlab.errors import CaptureReadError, GaitlabError, ParameterError
+from gaitlab.frozen import make_frozen
 from gaitlab.io.opensim_writer import atomic_batch, atomic_write_text, json_document, write_motion
 from gaitlab.jobs import Job, Progress, forward
 from gaitlab.kinematics import derivatives
@@ -275,19 +276,21 @@ class AnalysisResult:
                             self.assumptions, self.foot_tips)
 
 
+#: Segment -> the joint joining it to its parent (TOPOLOGY has one per child segment).
+_JOINT_OF = {t.child: t.name for t in TOPOLOGY}
+
+
 def _body_motion(body: BodyModel, time, rate, centres: CentreSet, rots, origins, com, vel,
                  acc, omega, domega, notes=(), tips=None):
     from gaitlab.dynamics.body_motion import BodyMotion, FootContactPoints, SegmentMotion
 
     segs = []
     for sm in body.segments:
-        j = next((t for t in TOPOLOGY if t.child == sm.name), None)
-        segs.append(SegmentMotion(
-            name=sm.name, parent=sm.parent, kind=sm.kind, mass_kg=sm.mass_kg,
-            inertia_local=sm.inertia_local, rotation=rots[sm.name], com=com[sm.name],
-            com_velocity=vel[sm.name], com_acceleration=acc[sm.name],
-            angular_velocity=omega[sm.name], angular_acceleration=domega[sm.name],
-            joint_name=j.name if j else None, joint_centre=origins[sm.name]))
+        # SegmentMotion(name=..., parent=..., ..., joint_centre=...), every field in order
+        k = sm.name
+        segs.append(make_frozen(
+            SegmentMotion, k, sm.parent, sm.kind, sm.mass_kg, sm.inertia_local, rots[k],
+            com[k], vel[k], acc[k], omega[k], domega[k], _JOINT_OF.get(k), origins[k]))
     feet = {}
     for side in ("r", "l"):
         pts = {}

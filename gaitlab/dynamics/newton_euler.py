@@ -50,6 +50,7 @@ from gaitlab.dynamics.body_motion import (
 from gaitlab.dynamics.body_motion import nan_to_num_scalar as _nz
 from gaitlab.dynamics.support import SupportPhases
 from gaitlab.dynamics.wrench import GroundReaction
+from gaitlab.frozen import make_frozen
 
 __all__ = [
     "JointLoad",
@@ -279,10 +280,11 @@ def inverse_dynamics(
     for i, seg in enumerate(segs):  # joints, not frames
         if seg.parent is None:
             continue
-        jl = JointLoad(
-            name=seg.joint_name or f"{seg.parent}-{seg.name}", parent=seg.parent,
-            child=seg.name, centre=seg.joint_centre, force=fs[i], torque=torque[i],
-            parent_rotation=segs[index[seg.parent]].rotation, child_rotation=seg.rotation)
+        # JointLoad(name=..., parent=..., ..., child_rotation=...), every field in order
+        jl = make_frozen(
+            JointLoad, seg.joint_name or f"{seg.parent}-{seg.name}", seg.parent, seg.name,
+            seg.joint_centre, fs[i], torque[i], segs[index[seg.parent]].rotation,
+            seg.rotation)
         joints[jl.name] = jl
     root = segs[0]
     return JointLoads(body.time, joints, fs[0], torque[0], root.joint_centre, reactions)
