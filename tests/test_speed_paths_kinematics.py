@@ -261,3 +261,20 @@ def test_geometry_with_a_static_geometry_is_the_motion_geometry_with_its_legs(wa
             assert list(merged) == list(pts[seg]), seg
             for k, v in merged.items():
                 assert v.tobytes() == pts[seg][k].tobytes(), (seg, k)
+
+
+def test_angular_velocity_kernel_equals_its_python_source_and_numpy(walk):
+    rots, rate = walk.segment_rotation, walk.rate_hz
+    r = np.stack(list(rots.values()), axis=1)  # (n, k, 3, 3), as segment_derivatives
+    r_gap = r.copy()
+    r_gap[5, 2] = np.nan  # a gap: NaN next to it, as numpy's
+    for x in (r, r_gap, r[:2], r[:, ::2]):
+        n, k = x.shape[:2]
+        out_c, out_p = np.empty((n, k, 3)), np.empty((n, k, 3))
+        derivatives._angular_velocity_kernel(x, 1.0 / rate, out_c)
+        derivatives._angular_velocity_kernel.py_func(x, 1.0 / rate, out_p)
+        ref = derivatives._angular_velocity_stacked_numpy(x, rate)
+        assert out_c.tobytes() == out_p.tobytes()
+        assert out_c.tobytes() == ref.tobytes()  # the same bits as numpy's operations
+        assert derivatives.angular_velocity_stacked(x, rate).tobytes() == ref.tobytes()
+
