@@ -150,3 +150,17 @@ def test_motion_record_is_the_full_record_built_when_read(runs):
     assert cal.subject(**givens) is cal.subject(**givens)
     assert cal.subject(**givens) == resolve_subject(cal.limb_lengths, **givens)
     assert cal.subject(**givens).stature_m == motion.body.subject.stature_m
+
+
+def test_coordinate_derivatives_are_made_when_read(runs):
+    from gaitlab.kinematics import derivatives
+
+    _, _, _, ref, _, _, motion = runs
+    for res in (ref, motion):
+        assert not isinstance(res.velocities, dict)
+        assert res.velocities.keys() == res.coordinates.keys()
+        for k, x in res.coordinates.items():
+            v = derivatives.derivative(np.asarray(x, float), res.rate_hz)
+            np.testing.assert_array_equal(res.velocities[k], v)
+            np.testing.assert_array_equal(res.accelerations[k],
+                                          derivatives.derivative(v, res.rate_hz))

@@ -229,11 +229,11 @@ class AnalysisResult:
 
     coordinates: OpenSim-named joint coordinates, ``name -> (n,)`` (degrees; pelvis_t* m);
     velocities / accelerations: their first and second time derivatives (deg/s, deg/s²;
-    m/s, m/s²); segment_*: per segment, canonical lab axes, from the skeleton's forward
-    kinematics: ``rotation (n, 3, 3)``, ``com (n, 3)`` m, linear and angular velocity and
-    acceleration ``(n, 3)``.  model: the content of model.json (with
-    ``outputs="motion"``, which does not write it, a read-only mapping built when first
-    read); files: what was written.
+    m/s, m/s²; read-only mappings computed when first read); segment_*: per segment,
+    canonical lab axes, from the skeleton's forward kinematics: ``rotation (n, 3, 3)``,
+    ``com (n, 3)`` m, linear and angular velocity and acceleration ``(n, 3)``.  model:
+    the content of model.json (with ``outputs="motion"``, which does not write it, a
+    read-only mapping built when first read); files: what was written.
     """
 
     source: str
@@ -248,8 +248,8 @@ class AnalysisResult:
     gaps: GapReport
     filter: FilterReport | None
     coordinates: dict[str, np.ndarray]
-    velocities: dict[str, np.ndarray]
-    accelerations: dict[str, np.ndarray]
+    velocities: Mapping[str, np.ndarray]
+    accelerations: Mapping[str, np.ndarray]
     segment_rotation: dict[str, np.ndarray]
     segment_origin: dict[str, np.ndarray]
     segment_com: dict[str, np.ndarray]
@@ -441,6 +441,21 @@ def _coordinate_derivatives(coords: dict[str, np.ndarray], rate: float
             {k: np.ascontiguousarray(a[:, i]) for i, k in enumerate(keys)})
 
 
+def _lazy_coordinate_derivatives(coords: dict[str, np.ndarray], rate: float
+                                 ) -> tuple[LazyMapping, LazyMapping]:
+    """:func:`_coordinate_derivatives` as two mappings made (together) when either is
+    first read, of the coordinates ``coords`` holds now."""
+    coords = dict(coords)  # (a caller's later change of the dict changes nothing here)
+    both: list[tuple[dict[str, np.ndarray], dict[str, np.ndarray]]] = []
+
+    def part(i: int) -> dict[str, np.ndarray]:
+        if not both:
+            both.append(_coordinate_derivatives(coords, rate))
+        return both[0][i]
+
+    return LazyMapping(lambda: part(0)), LazyMapping(lambda: part(1))
+
+
 def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
     return {key: round(float(v), k) for key, v in d.items()}
 
@@ -619,7 +634,9 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     seg_com, seg_v, seg_a, seg_w, seg_dw = segment_derivatives(
         body, rots, origins, rate, settings.cutoff_hz)
     coords = dict(ja.coordinates)
-    vel, acc = _coordinate_derivatives(coords, rate)
+    # the coordinates' derivatives are the result's alone (no file holds them): made
+    # when first read
+    vel, acc = _lazy_coordinate_derivatives(coords, rate)
     t_kin += time_module.perf_counter() - clock
 
     # Dynamics: support from the kinematics, the plates' mass, GRF and inverse dynamics.
