@@ -278,3 +278,10 @@ def test_angular_velocity_kernel_equals_its_python_source_and_numpy(walk):
         assert out_c.tobytes() == ref.tobytes()  # the same bits as numpy's operations
         assert derivatives.angular_velocity_stacked(x, rate).tobytes() == ref.tobytes()
 
+
+
+def test_all_finite_is_numpys():
+    for v in (np.zeros(3), np.array([1.0, np.nan, 2.0]), np.array([np.inf, 0.0, 0.0]),
+              np.full(3, -0.0), np.zeros((2, 3)), np.array([1, 2, 3]), np.zeros(0),
+              np.full(20, 1.0)):
+        assert J._all_finite(v) == bool(np.isfinite(v).all()), v

@@ -36,6 +36,7 @@ markers give it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -768,19 +769,21 @@ def reconstruct(
     for spec in TOPOLOGY:
         kind = frames.kinds[spec.name]
         ride = spec.child in frames.riding
-        r_rest = rest.get(spec.name, np.eye(3))
+        r_rest = rest.get(spec.name)
+        if r_rest is None:
+            r_rest = np.eye(3)
         off = offsets.get(spec.name)
         if spec.name in riding_geometry:
             g_off, g_rest, g_pts = riding_geometry[spec.name]
-            if off is None or not np.isfinite(off).all():
+            if off is None or not _all_finite(off):
                 off = g_off
             if ride:
                 r_rest = g_rest
             own = points.setdefault(spec.child, {})
             for k, v in g_pts.items():
-                if k not in own or not np.isfinite(own[k]).all():
+                if k not in own or not _all_finite(own[k]):
                     own[k] = np.asarray(v, dtype=float)
-        if off is None or not np.isfinite(off).all():
+        if off is None or not _all_finite(off):
             off = np.zeros(3)
         if kind == "pin":
             coords = (f"{spec.name}.rz",)
@@ -814,6 +817,14 @@ def reconstruct(
             notes.append(f"{spec.name}: {frames.axial[spec.name]}")
     return JointAngles(t, skel, q, frames, coords, err, fk, tuple(notes), rest,
                        trunk_offsets, pose)
+
+
+def _all_finite(v: np.ndarray) -> bool:
+    """``np.isfinite(v).all()``; of a 1-D array (a point, an offset) by its few values
+    (numpy's two calls cost ~2 us on three numbers)."""
+    if isinstance(v, np.ndarray) and v.ndim == 1 and v.size <= 8:
+        return all(map(math.isfinite, v.tolist()))
+    return bool(np.isfinite(v).all())
 
 
 def _reconstruction_errors(fk: Mapping[str, np.ndarray], cs: CentreSet,
