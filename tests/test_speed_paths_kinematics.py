@@ -197,3 +197,91 @@ def test_constant_steps_equal_their_parameters():
     steps = [(S._P_X, zero), (S._P_X.T @ S._P_Y, zero), (S._P_Y.T, zero),
              (S.OPENSIM_GROUND, zero)]
     assert S._CONSTANT_STEPS == tuple(kk_from_rotation(*s) for s in steps)
+
+
+def test_constant_parts_kernel_equals_its_python_source_and_the_scalar_constants(walk):
+    from gaitlab.model._fk_kernel import constant_parts
+    from gaitlab.model.skeleton import _kk_constant_floats
+
+    rng = np.random.default_rng(5)
+    frames = [f for res in (walk.angles, walk.other_angles) for f in res.skeleton.frames]
+    params = np.array([(f.gamma, f.b, f.alpha, f.d, f.theta, f.r) for f in frames])
+    # and random ones, with signed zeros and right angles
+    extra = rng.normal(size=(40, 6))
+    extra[::3, 0] = -0.0
+    extra[1::3, 2] = np.pi / 2
+    extra[2::3, 3:] = 0.0
+    params = np.concatenate([params, extra])
+    k = params.shape[0]
+    out_c = (np.empty((k, 3, 3)), np.empty((k, 3)))
+    out_p = (np.empty((k, 3, 3)), np.empty((k, 3)))
+    constant_parts(params, *out_c)
+    constant_parts.py_func(params, *out_p)
+    for a, b in zip(out_c, out_p, strict=True):
+        assert a.tobytes() == b.tobytes()  # the same bits, signed zeros included
+    scalar = [_kk_constant_floats(*row) for row in params.tolist()]
+    assert out_c[0].tobytes() == np.array([r for r, _ in scalar]).tobytes()
+    assert out_c[1].tobytes() == np.array([p for _, p in scalar]).tobytes()
+    # a skeleton's blocks are these
+    sk = walk.angles.skeleton
+    rot, off = sk._constant_blocks
+    assert rot.shape == (len(sk.frames), 3, 3) and off.shape == (len(sk.frames), 3)
+    assert rot.tobytes() == np.array([_kk_constant_floats(f.gamma, f.b, f.alpha, f.d,
+                                                          f.theta, f.r)[0]
+                                      for f in sk.frames]).tobytes()
+
+
+def test_geometry_with_a_static_geometry_is_the_motion_geometry_with_its_legs(walk,
+                                                                              shared_data):
+    from gaitlab.analysis.calibration import calibrate
+    from gaitlab.io import read_capture
+
+    d = shared_data / "opensim-gait2354"
+    cal = calibrate(d / "subject01_static.trc",
+                    trial_labels=read_capture(d / "subject01_walk1.trc").markers.labels)
+    for ja in (walk.angles, walk.other_angles):
+        known = cal.geometry(ja.skeleton.structure)
+        off, pts, lens = J.geometry(ja.frames, walk.centres)
+        # what reconstruct did with the motion's means: the static pelvis and legs over them
+        for spec in J.TOPOLOGY:
+            if spec.parent in J._LEG_GEOMETRY and spec.name in known.offsets:
+                off[spec.name] = known.offsets[spec.name]
+        for seg in J._LEG_GEOMETRY:
+            pts[seg] = {**pts.get(seg, {}), **known.points.get(seg, {})}
+        lens.update({k: v for k, v in known.lengths.items() if k in J._LEG_GEOMETRY})
+        off2, pts2, lens2 = J.geometry(ja.frames, walk.centres, known)
+        assert list(off2) == [k for k in off if k in off2]
+        assert list(lens2) == [k for k in lens if k in lens2]
+        for k, v in off2.items():
+            assert v.tobytes() == off[k].tobytes(), k
+        for k, v in lens2.items():
+            assert v == lens[k] or (np.isnan(v) and np.isnan(lens[k])), k
+        for seg, own in pts2.items():
+            merged = {**own, **known.points.get(seg, {})} if seg in J._LEG_GEOMETRY else own
+            assert list(merged) == list(pts[seg]), seg
+            for k, v in merged.items():
+                assert v.tobytes() == pts[seg][k].tobytes(), (seg, k)
+
+
+def test_angular_velocity_kernel_equals_its_python_source_and_numpy(walk):
+    rots, rate = walk.segment_rotation, walk.rate_hz
+    r = np.stack(list(rots.values()), axis=1)  # (n, k, 3, 3), as segment_derivatives
+    r_gap = r.copy()
+    r_gap[5, 2] = np.nan  # a gap: NaN next to it, as numpy's
+    for x in (r, r_gap, r[:2], r[:, ::2]):
+        n, k = x.shape[:2]
+        out_c, out_p = np.empty((n, k, 3)), np.empty((n, k, 3))
+        derivatives._angular_velocity_kernel(x, 1.0 / rate, out_c)
+        derivatives._angular_velocity_kernel.py_func(x, 1.0 / rate, out_p)
+        ref = derivatives._angular_velocity_stacked_numpy(x, rate)
+        assert out_c.tobytes() == out_p.tobytes()
+        assert out_c.tobytes() == ref.tobytes()  # the same bits as numpy's operations
+        assert derivatives.angular_velocity_stacked(x, rate).tobytes() == ref.tobytes()
+
+
+
+def test_all_finite_is_numpys():
+    for v in (np.zeros(3), np.array([1.0, np.nan, 2.0]), np.array([np.inf, 0.0, 0.0]),
+              np.full(3, -0.0), np.zeros((2, 3)), np.array([1, 2, 3]), np.zeros(0),
+              np.full(20, 1.0)):
+        assert J._all_finite(v) == bool(np.isfinite(v).all()), v

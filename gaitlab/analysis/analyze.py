@@ -23,6 +23,7 @@ gender, static calibration, joint widths) is listed in ``model.json["assumptions
 from __future__ import annotations
 
 import time as time_module
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,6 +33,7 @@ import numpy as np
 from gaitlab import __version__
 from gaitlab.capture.model import Capture, LabFrame, Markers
 from gaitlab.errors import CaptureReadError, GaitlabError, ParameterError
+from gaitlab.frozen import make_frozen
 from gaitlab.io.opensim_writer import atomic_batch, atomic_write_text, json_document, write_motion
 from gaitlab.jobs import Job, Progress, forward
 from gaitlab.kinematics import derivatives
@@ -44,6 +46,7 @@ from gaitlab.kinematics.joint_angles import (
     supported,
 )
 from gaitlab.kinematics.segment_derivatives import segment_derivatives
+from gaitlab.lazy import LazyMapping
 from gaitlab.model import anthropometry as anth
 from gaitlab.model.body_model import BodyModel, build_body_model, resolve_subject, segment_dicts
 from gaitlab.model.joint_centres import CentreSet, compute_centres
@@ -128,7 +131,8 @@ class AnalysisSettings:
     ``osim_model`` model_ik.mot) -- with nothing
     computed for the report alone (the other structure's comparison, the estimate's
     checks and comparisons against the plates, summary.json); the result's ``model``
-    then has no structure comparison and ``other_angles`` is None.
+    then has no structure comparison (and is assembled when first read) and
+    ``other_angles`` is None.
     osim_model: a scaled OpenSim model (.osim) of the subject: the generalized forces of
     its hip, knee and ankle joints are then taken in the model's joint
     definitions -- the model placed on the markers by inverse kinematics,
@@ -242,9 +246,11 @@ class AnalysisResult:
 
     coordinates: OpenSim-named joint coordinates, ``name -> (n,)`` (degrees; pelvis_t* m);
     velocities / accelerations: their first and second time derivatives (deg/s, deg/s²;
-    m/s, m/s²); segment_*: per segment, canonical lab axes, from the skeleton's forward
-    kinematics: ``rotation (n, 3, 3)``, ``com (n, 3)`` m, linear and angular velocity and
-    acceleration ``(n, 3)``.  model: the content of model.json; files: what was written.
+    m/s, m/s²; read-only mappings computed when first read); segment_*: per segment,
+    canonical lab axes, from the skeleton's forward kinematics: ``rotation (n, 3, 3)``,
+    ``com (n, 3)`` m, linear and angular velocity and acceleration ``(n, 3)``.  model:
+    the content of model.json (with ``outputs="motion"``, which does not write it, a
+    read-only mapping built when first read); files: what was written.
     """
 
     source: str
@@ -259,8 +265,8 @@ class AnalysisResult:
     gaps: GapReport
     filter: FilterReport | None
     coordinates: dict[str, np.ndarray]
-    velocities: dict[str, np.ndarray]
-    accelerations: dict[str, np.ndarray]
+    velocities: Mapping[str, np.ndarray]
+    accelerations: Mapping[str, np.ndarray]
     segment_rotation: dict[str, np.ndarray]
     segment_origin: dict[str, np.ndarray]
     segment_com: dict[str, np.ndarray]
@@ -269,7 +275,7 @@ class AnalysisResult:
     segment_angular_velocity: dict[str, np.ndarray]
     segment_angular_acceleration: dict[str, np.ndarray]
     assumptions: tuple[str, ...]
-    model: dict[str, Any]
+    model: Mapping[str, Any]
     files: dict[str, str] = field(default_factory=dict)
     dynamics: Any = None
     summary: dict[str, Any] = field(default_factory=dict)
@@ -287,19 +293,21 @@ class AnalysisResult:
                             self.assumptions, self.foot_tips)
 
 
+#: Segment -> the joint joining it to its parent (TOPOLOGY has one per child segment).
+_JOINT_OF = {t.child: t.name for t in TOPOLOGY}
+
+
 def _body_motion(body: BodyModel, time, rate, centres: CentreSet, rots, origins, com, vel,
                  acc, omega, domega, notes=(), tips=None):
     from gaitlab.dynamics.body_motion import BodyMotion, FootContactPoints, SegmentMotion
 
     segs = []
     for sm in body.segments:
-        j = next((t for t in TOPOLOGY if t.child == sm.name), None)
-        segs.append(SegmentMotion(
-            name=sm.name, parent=sm.parent, kind=sm.kind, mass_kg=sm.mass_kg,
-            inertia_local=sm.inertia_local, rotation=rots[sm.name], com=com[sm.name],
-            com_velocity=vel[sm.name], com_acceleration=acc[sm.name],
-            angular_velocity=omega[sm.name], angular_acceleration=domega[sm.name],
-            joint_name=j.name if j else None, joint_centre=origins[sm.name]))
+        # SegmentMotion(name=..., parent=..., ..., joint_centre=...), every field in order
+        k = sm.name
+        segs.append(make_frozen(
+            SegmentMotion, k, sm.parent, sm.kind, sm.mass_kg, sm.inertia_local, rots[k],
+            com[k], vel[k], acc[k], omega[k], domega[k], _JOINT_OF.get(k), origins[k]))
     feet = {}
     for side in ("r", "l"):
         pts = {}
@@ -448,6 +456,21 @@ def _coordinate_derivatives(coords: dict[str, np.ndarray], rate: float
     a = derivatives.derivative(v, rate)
     return ({k: np.ascontiguousarray(v[:, i]) for i, k in enumerate(keys)},
             {k: np.ascontiguousarray(a[:, i]) for i, k in enumerate(keys)})
+
+
+def _lazy_coordinate_derivatives(coords: dict[str, np.ndarray], rate: float
+                                 ) -> tuple[LazyMapping, LazyMapping]:
+    """:func:`_coordinate_derivatives` as two mappings made (together) when either is
+    first read, of the coordinates ``coords`` holds now."""
+    coords = dict(coords)  # (a caller's later change of the dict changes nothing here)
+    both: list[tuple[dict[str, np.ndarray], dict[str, np.ndarray]]] = []
+
+    def part(i: int) -> dict[str, np.ndarray]:
+        if not both:
+            both.append(_coordinate_derivatives(coords, rate))
+        return both[0][i]
+
+    return LazyMapping(lambda: part(0)), LazyMapping(lambda: part(1))
 
 
 def _round(d: dict[str, float], k: int = 3) -> dict[str, float]:
@@ -629,10 +652,11 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     yield Progress(at(0.25), "subject")
     subject_notes_at = len(assumptions)
     meta = capture.metadata
-    subject = resolve_subject(
-        cal.limb_lengths if cal is not None else _limb_lengths(cs),
-        gender=settings.gender, height_m=settings.height_m, mass_kg=settings.mass_kg,
-        file_height_m=meta.height_m, file_mass_kg=meta.mass_kg)
+    givens = dict(gender=settings.gender, height_m=settings.height_m,
+                  mass_kg=settings.mass_kg, file_height_m=meta.height_m,
+                  file_mass_kg=meta.mass_kg)
+    subject = (cal.subject(**givens) if cal is not None  # resolved once per calibration
+               else resolve_subject(_limb_lengths(cs), **givens))
     riding = _riding_geometry(subject, cs)
     t_model += time_module.perf_counter() - clock
 
@@ -664,7 +688,9 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     seg_com, seg_v, seg_a, seg_w, seg_dw = segment_derivatives(
         body, rots, origins, rate, settings.cutoff_hz)
     coords = dict(ja.coordinates)
-    vel, acc = _coordinate_derivatives(coords, rate)
+    # the coordinates' derivatives are the result's alone (no file holds them): made
+    # when first read
+    vel, acc = _lazy_coordinate_derivatives(coords, rate)
     t_kin += time_module.perf_counter() - clock
 
     # Dynamics: support from the kinematics, the plates' mass, GRF and inverse dynamics.
@@ -742,56 +768,64 @@ def analyze(capture: Capture | str | Path, settings: AnalysisSettings | None = N
     assumptions.extend(mot_notes)
     assumptions.extend(n for n in body.notes if n not in assumptions)
 
-    err = ja.error_cm()
-    err_max = ja.error_max_cm()
-    leg_diff = [v for k, v in diff.items() if k.split("_")[0] in ("thigh", "shank", "foot")]
-    model: dict[str, Any] = {
-        "gaitlab_version": __version__,
-        "input": {
-            "path": source, "sha256": meta.sha256, "format": meta.file_format,
-            "frames": int(len(time)), "rate_hz": rate,
-            "lab_frame": {"vertical": lab.vertical_axis, "progression": lab.progression_axis,
-                          "treadmill": lab.treadmill, "method": lab.method},
-            "static": (cal.source if cal is not None else None),
-            "grf": (None if settings.grf is None else str(settings.grf)),
-        },
-        "settings": settings.to_dict(),
-        "markerset": {**ms.to_dict(), "how_chosen": how, "score": round(score, 3),
-                      "bound": ms.bind(capture.markers.labels)},
-        "centres": dict(cs.methods),
-        "missing_centres": {k: list(v) for k, v in cs.missing.items()},
-        "calibrated_landmarks": dict(cs.calibrated),
-        "subject": subject.to_dict(),
-        "total_segment_mass_kg": round(body.total_segment_mass_kg, 4),
-        "segments": segment_dicts(body.segments),
-        "skeleton": ja.skeleton.to_dict(),
-        "axial_rotation": {k: v for k, v in ja.frames.axial.items()},
-        "reconstruction_error_cm": _round(err),
-        "reconstruction_error_max_cm": _round(err_max),
-        "structure_comparison": None if ja_other is None else {
-            "structures": [settings.dof, other],
-            "per_limb_difference_cm": _round(diff),
-            "mean_difference_cm": round(float(np.mean(list(diff.values()))), 3)
-            if diff else None,
-            "mean_leg_difference_cm": round(float(np.mean(leg_diff)), 3) if leg_diff
-            else None,
-            "other_reconstruction_error_cm": _round(ja_other.error_cm()),
-        },
-        "filter": (None if frep is None else {"description": frep.describe(),
-                                               "cutoff_hz": frep.cutoff_hz,
-                                               "order": frep.order}),
-        "gaps": [g.to_dict() for g in gaps.gaps],
-        "assumptions": assumptions,
-        "notes": list(ja.notes),
-        "motion_file": {
-            "file": "joint_angles.mot", "in_degrees": True, "columns": columns,
-            "rows": int(keep.sum()), "frames_left_out": int((~keep).sum()),
-            "ground": "OpenSim ground: x forwards, y up, z right; origin the lab's",
-            "ground_axes_in_file_axes": np.round(ground_in_original, 6).tolist(),
-        },
-    }
-    if model_use is not None:
-        model["osim_model"] = model_use[1]
+    def record() -> dict[str, Any]:
+        """model.json's record (read when it is built: every value it takes is final)."""
+        err = ja.error_cm()
+        err_max = ja.error_max_cm()
+        leg_diff = [v for k, v in diff.items()
+                    if k.split("_")[0] in ("thigh", "shank", "foot")]
+        doc: dict[str, Any] = {
+            "gaitlab_version": __version__,
+            "input": {
+                "path": source, "sha256": meta.sha256, "format": meta.file_format,
+                "frames": int(len(time)), "rate_hz": rate,
+                "lab_frame": {"vertical": lab.vertical_axis, "progression": lab.progression_axis,
+                              "treadmill": lab.treadmill, "method": lab.method},
+                "static": (cal.source if cal is not None else None),
+                "grf": (None if settings.grf is None else str(settings.grf)),
+            },
+            "settings": settings.to_dict(),
+            "markerset": {**ms.to_dict(), "how_chosen": how, "score": round(score, 3),
+                          "bound": ms.bind(capture.markers.labels)},
+            "centres": dict(cs.methods),
+            "missing_centres": {k: list(v) for k, v in cs.missing.items()},
+            "calibrated_landmarks": dict(cs.calibrated),
+            "subject": subject.to_dict(),
+            "total_segment_mass_kg": round(body.total_segment_mass_kg, 4),
+            "segments": segment_dicts(body.segments),
+            "skeleton": ja.skeleton.to_dict(),
+            "axial_rotation": {k: v for k, v in ja.frames.axial.items()},
+            "reconstruction_error_cm": _round(err),
+            "reconstruction_error_max_cm": _round(err_max),
+            "structure_comparison": None if ja_other is None else {
+                "structures": [settings.dof, other],
+                "per_limb_difference_cm": _round(diff),
+                "mean_difference_cm": round(float(np.mean(list(diff.values()))), 3)
+                if diff else None,
+                "mean_leg_difference_cm": round(float(np.mean(leg_diff)), 3) if leg_diff
+                else None,
+                "other_reconstruction_error_cm": _round(ja_other.error_cm()),
+            },
+            "filter": (None if frep is None else {"description": frep.describe(),
+                                                   "cutoff_hz": frep.cutoff_hz,
+                                                   "order": frep.order}),
+            "gaps": [g.to_dict() for g in gaps.gaps],
+            "assumptions": assumptions,
+            "notes": list(ja.notes),
+            "motion_file": {
+                "file": "joint_angles.mot", "in_degrees": True, "columns": columns,
+                "rows": int(keep.sum()), "frames_left_out": int((~keep).sum()),
+                "ground": "OpenSim ground: x forwards, y up, z right; origin the lab's",
+                "ground_axes_in_file_axes": np.round(ground_in_original, 6).tolist(),
+            },
+        }
+        if model_use is not None:
+            doc["osim_model"] = model_use[1]
+        return doc
+
+    # outputs="motion" does not write model.json: its record (~0.7 ms: the skeleton's
+    # and segments' dictionaries, the reconstruction errors) is built only when read
+    model: Mapping[str, Any] = record() if report else LazyMapping(record)
     files: dict[str, str] = {}
     summary: dict[str, Any] = {}
     if settings.out_dir is not None:
