@@ -54,16 +54,21 @@ def _opensim_pose(model, ik, time):
     return q, poses
 
 
+def _markers_at_opensim_pose(model, markers, ik):
+    """OpenSim's IK solution at every sixth frame (coordinates, bodies' poses) and the
+    trial's model markers put exactly where the model puts them at it (10 Hz)."""
+    q, poses = _opensim_pose(model, ik, ik.time[::6])
+    names = [k for k in model.markers if k in markers.labels]
+    pos = np.stack([poses[model.markers[k].body][0] @ model.markers[k].location
+                    + poses[model.markers[k].body][1] for k in names], axis=1)
+    return q, poses, Markers(pos, tuple(names), tuple(names), 10.0)
+
+
 def test_recovers_a_known_pose(data):
     """Markers put exactly where the model puts them at OpenSim's IK solution: the fit
     finds that solution again, from the model's default pose."""
     model, markers, ik = data
-    time = ik.time[::6]
-    q, poses = _opensim_pose(model, ik, time)
-    names = [k for k in model.markers if k in markers.labels]
-    pos = np.stack([poses[model.markers[k].body][0] @ model.markers[k].location
-                    + poses[model.markers[k].body][1] for k in names], axis=1)
-    synthetic = Markers(pos, tuple(names), tuple(names), 10.0)
+    q, poses, synthetic = _markers_at_opensim_pose(model, markers, ik)
     pose = pose_model(model, synthetic)
     assert np.nanmax(pose.rms_m) < 1e-6
     # every coordinate moving a marked body, not the toes' (no marker on them)
@@ -267,12 +272,9 @@ def test_every_coordinate_of_a_known_pose(data):
     from gaitlab.model.opensim_coordinates import is_rotational, model_coordinates
 
     model, markers, ik = data
-    time = ik.time[::6]
-    q, poses = _opensim_pose(model, ik, time)
-    names = [k for k in model.markers if k in markers.labels]
-    pos = np.stack([poses[model.markers[k].body][0] @ model.markers[k].location
-                    + poses[model.markers[k].body][1] for k in names], axis=1)
-    pose = pose_model(model, Markers(pos, tuple(names), tuple(names), 10.0))
+    q, _, synthetic = _markers_at_opensim_pose(model, markers, ik)
+    names, pos = list(synthetic.labels), synthetic.positions.copy()
+    pose = pose_model(model, synthetic)
     got = model_coordinates(model, pose)
     assert list(got) == list(model.coordinates)
     for c in model.coordinates:
