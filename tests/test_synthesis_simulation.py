@@ -254,7 +254,7 @@ def test_the_momentum_plan_is_opt_in_and_carries_the_centre_of_mass(setup):
                  mpc_com_frequency_hz=2.0, mpc_weight=0.5, release_unloaded=True)
     ctl = WholeBodyController(ch, smp, ff, st, 72.6, morph.leg_length_m)
     mpc = ctl._mpc
-    assert not ctl._compiled and ctl.bind(mujoco.MjData(ch.model)) is None
+    assert ctl._compiled and ctl.bind(mujoco.MjData(ch.model)) is None
     assert mpc.kstep == round(0.02 / ctl.h) and mpc.nk == 15
     # the reference's centroidal quantities: velocity the derivative of the position
     np.testing.assert_allclose(np.gradient(mpc.com, ctl.h, axis=0)[5:-5],
@@ -300,6 +300,60 @@ def test_the_momentum_plan_is_opt_in_and_carries_the_centre_of_mass(setup):
                         ("release_reference_m", -0.1)):
         with pytest.raises(ParameterError, match=name):
             replace(default_controller(), **{name: value}).validate()
+
+
+def _plan_setting(**kw):
+    """docs/findings/resynthesis.md round 4's momentum plan setting."""
+    return replace(default_controller(), mpc_horizon_s=0.3, mpc_dt_s=0.02, mpc_interval=5,
+                   mpc_com_frequency_hz=2.0, mpc_angular_weight=1.0, mpc_weight=0.5,
+                   mpc_ridge=0.1, mpc_orientation_hz=1.0, release_unloaded=True,
+                   release_reference_m=0.005, **kw)
+
+
+def test_the_compiled_solve_with_the_plan_and_the_release_is_the_numpy_one(setup):
+    """compiled=True with the momentum plan: the kernel (_wbc_kernel.plan_prior) takes
+    the plan's first knot as a per-sphere prior and releases unloaded spheres as the
+    numpy solve does; on the simulated states of a walk through heel strike the two
+    solves (each re-planning on the state) agree, and the kernel is its Python source
+    compiled."""
+    from gaitlab.synthesis._wbc_kernel import plan_prior
+
+    *_, ref, ch, morph = setup
+    smp = sample_reference(ch, ref, 0.45, 0.35)
+    ff, _ = contact_feedforward(ch, smp, morph)
+    ctls = {c: WholeBodyController(ch, smp, ff, _plan_setting(compiled=c), 72.6,
+                                   morph.leg_length_m) for c in (True, False)}
+    assert ctls[True]._compiled and not ctls[False]._compiled
+    assert ctls[True].bind(mujoco.MjData(ch.model)) is None  # the per-step update path
+    assert ctls[True]._mpc.solves == 0  # loading the kernel made no plan
+    sim = run_job(simulate(ch, ctls[True], smp))
+    d = mujoco.MjData(ch.model)
+    released = 0
+    worst = 0.0
+    for k in range(0, sim.qpos.shape[0] - 1, 3):
+        d.qpos[:], d.qvel[:] = sim.qpos[k], sim.qvel[k]
+        mujoco.mj_forward(ch.model, d)
+        out = []
+        for c in (True, False):
+            ctl = ctls[c]
+            ctl._mpc.last_step = -10 ** 9  # re-plan on this state
+            ctl.update(k + 1, d)
+            out.append((ctl._c0.copy(), ctl.planned[k + 1].copy()))
+        scale = 72.6 * 9.81
+        worst = max(worst, np.abs(out[0][1] - out[1][1]).max() / scale,
+                    np.abs(out[0][0] - out[1][0]).max() / (scale * 0.1))
+        args = tuple(a.copy() if isinstance(a, np.ndarray) else a
+                     for a in ctls[True].last_kernel_args)
+        got = plan_prior(*args)
+        for a, b in zip(got, plan_prior.py_func(*args), strict=True):
+            np.testing.assert_array_equal(a, b)
+        # the release acted on this state if holding every sphere solves differently
+        held = args[:-1] + (np.zeros(3),)
+        released += not np.array_equal(plan_prior(*held)[1], got[1])
+    assert worst < 1e-6
+    assert released >= 3
+    total = sim.contact_force["right"][:, 2] + sim.contact_force["left"][:, 2]
+    assert 0.8 < total.mean() / (72.6 * 9.81) < 1.2
 
 
 def test_the_kernels_rotation_error_is_mujocos():

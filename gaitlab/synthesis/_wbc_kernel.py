@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["plan", "desired", "control_step", "pack_control", "rotation_error"]
+__all__ = ["plan", "plan_prior", "desired", "control_step", "pack_control", "rotation_error"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -69,7 +69,29 @@ def plan(full, h, qvel, pts, touching, foot_of, jp, jr, jpd, jrd, origin, jacdot
     Jacobians and their derivatives at ``origin (2, 3)``; standing / unloading ``(2,)``;
     wt ``(nv,)`` tracking weights; ref_f ``(2, 3)``; assist ``(6,)`` root assist (root
     dofs first); prm: dynamics, contact, swing-contact weights, contact damping, sphere
-    and swing ridges, separation speed, force cap, friction.
+    and swing ridges, separation speed, force cap, friction.  (:func:`plan_prior` with
+    no per-sphere prior and no release.)
+    """
+    ns = pts.shape[0]
+    return plan_prior(full, h, qvel, pts, touching, foot_of, jp, jr, jpd, jrd, origin,
+                      jacdot, standing, unloading, wt, qdd_des, ref_f, assist, prm,
+                      np.zeros((ns, 3)), np.zeros(ns), np.zeros(ns), np.zeros(3))
+
+
+@njit(cache=True, error_model="numpy")
+def plan_prior(full, h, qvel, pts, touching, foot_of, jp, jr, jpd, jrd, origin, jacdot,
+               standing, unloading, wt, qdd_des, ref_f, assist, prm, prior, prior_w,
+               ref_z, rel):
+    """:func:`plan` with, per sphere, a force prior ``prior (s, 3)`` (N) held with
+    weight ``prior_w (s,)`` (per N; 0: the foot's reference force shared evenly, as in
+    :func:`plan`) — the momentum plan's first knot — and the release of
+    ``ControllerSettings.release_unloaded``: ``rel = (on, release_reference_m, floor)``
+    with ``ref_z (s,)`` the reference's sphere heights (m): a touching sphere the
+    active set gives no force loses its contact rows (their weight 1e-6) unless
+    ``release_reference_m > 0`` and the reference holds it within that of the floor,
+    and is held again if it would then accelerate into the floor, as
+    :meth:`WholeBodyController._solve` does.  With no prior and no release the
+    arithmetic is :func:`plan`'s, operation for operation.
     """
     nv = full.shape[0]
     wdyn, wc, wsw, kd = prm[0], prm[1], prm[2], prm[3]
@@ -156,6 +178,12 @@ def plan(full, h, qvel, pts, touching, foot_of, jp, jr, jpd, jrd, origin, jacdot
                 for a in range(3):
                     x0[nv + 3 * j + a] = ref_f[f, a] / cnt
                     winv[nv + 3 * j + a] = 1.0 / (wr * wr)
+    for j in range(na):
+        pw = prior_w[act[j]]
+        if pw > 0.0:
+            for a in range(3):
+                x0[nv + 3 * j + a] = prior[act[j], a]
+                winv[nv + 3 * j + a] = 1.0 / (pw * pw)
     # constraints: root dynamics (6), contact accelerations (3 per touching sphere)
     nc = 6
     for j in range(na):
@@ -172,11 +200,13 @@ def plan(full, h, qvel, pts, touching, foot_of, jp, jr, jpd, jrd, origin, jacdot
         cv[i] = assist[i] - h[i]
         sinv[i] = 1.0 / (wdyn * wdyn)
     r = 6
+    row0 = np.full(na, -1, np.int64)  # each sphere's first contact row (-1: none)
     for j in range(na):
         st = standing[foot_of[act[j]]]
         if not st and wsw <= 0:
             continue
         wgt = wc if st else wc * wsw
+        row0[j] = r
         for a in range(3):
             vc = 0.0
             for q in range(nv):
@@ -227,10 +257,17 @@ def plan(full, h, qvel, pts, touching, foot_of, jp, jr, jpd, jrd, origin, jacdot
         k0[a, a] += sinv[a]
     kk = np.empty((nc, nc))
     lam = np.empty(nc)
-    for _ in range(2 * na + 1):  # active set: drop spheres that would pull, cap pushes
+    release = rel[0] != 0.0 and na > 0
+    rel_ref, floor = rel[1], rel[2]
+    sadd = np.zeros(nc)  # the released rows' added inverse squared weight
+    released = np.zeros(na, np.bool_)
+    held = np.zeros(na, np.bool_)
+    nit = 3 * na + 1 if release else 2 * na + 1
+    for _ in range(nit):  # active set: drop spheres that would pull, cap pushes
         for a in range(nc):
             for b in range(a + 1):
                 kk[a, b] = k0[a, b]
+            kk[a, a] += sadd[a]
             sa = cv[a]
             for j in range(nx):
                 sa -= cm[a, j] * x0[j]
@@ -242,6 +279,25 @@ def plan(full, h, qvel, pts, touching, foot_of, jp, jr, jpd, jrd, origin, jacdot
                 sj += cm[a, j] * lam[a]
             x[j] = x0[j] + winv[j] * sj
         changed = False
+        if release:
+            for j in range(na):
+                if not released[j]:
+                    continue
+                # a released sphere that would then accelerate into the floor (beyond
+                # the contact rows' damping) is held again
+                az = jdv_all[act[j], 2]
+                vc = 0.0
+                for q in range(nv):
+                    az += jc[3 * j + 2, q] * x[q]
+                    vc += jc[3 * j + 2, q] * qvel[q]
+                az += kd * vc
+                if az < -1e-6:
+                    released[j] = False
+                    held[j] = True
+                    if row0[j] >= 0:
+                        for a in range(3):
+                            sadd[row0[j] + a] = 0.0
+                    changed = True
         for j in range(na):
             iz = nv + 3 * j + 2
             if winv[iz] > 0:
@@ -250,6 +306,13 @@ def plan(full, h, qvel, pts, touching, foot_of, jp, jr, jpd, jrd, origin, jacdot
                         _drop_column(k0, cm, winv, nv + 3 * j + a)
                         x0[nv + 3 * j + a] = 0.0
                     changed = True
+                    if release and not held[j] and (
+                            rel_ref <= 0.0 or ref_z[act[j]] - floor > rel_ref):
+                        # no force on it: not held still (its foot may roll)
+                        released[j] = True
+                        if row0[j] >= 0:
+                            for a in range(3):
+                                sadd[row0[j] + a] = 1e12 - sinv[row0[j] + a]
                 elif x[iz] > cap:
                     _drop_column(k0, cm, winv, iz)
                     x0[iz] = cap

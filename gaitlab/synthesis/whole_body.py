@@ -337,11 +337,17 @@ class WholeBodyController:
                 self._ref_f[:, :, 2] > self._stance_n, self.solver.foot_of,
                 self.solver.floor, st.contact_friction)
         # the compiled solve covers the default options (root dofs first)
+        # (the momentum plan's prior and the release included; not its wrench rows)
         self._compiled = (st.compiled and rd.start == 0 and st.landing_weight == 0
-                          and st.torque_weight == 0 and self._mpc is None
-                          and not st.release_unloaded
+                          and st.torque_weight == 0 and st.mpc_wrench_weight == 0
                           and st.force_weight == 0 and not st.cop_prior
                           and st.stance_leg_weight == 1.0)
+        ns = self.solver.sids.size
+        self._prior = np.zeros((ns, 3))
+        self._prior_w = np.zeros(ns)
+        self._rel = np.array([float(st.release_unloaded), st.release_reference_m,
+                              self.solver.floor], float)
+        self._plain = self._mpc is None and not st.release_unloaded
         self._fjp, self._fjr, self._fjpd, self._fjrd = (np.zeros((2, 3, nv))
                                                         for _ in range(4))
         self._feet_ids = [int(b) for b in self.solver.feet]
@@ -381,9 +387,10 @@ class WholeBodyController:
                                  and isinstance(self._qi, slice)
                                  and isinstance(self._di, slice))
         if self._compiled:
-            # load (or compile) the kernel now, not inside the timed physics loop
+            # load (or compile) the kernel now, not inside the timed physics loop (no
+            # plan made: the first one is the simulation's)
             mujoco.mj_fullM(m, d0, self._full)
-            self._solve_compiled(d0, smp.qacc[0], 0, self.solver.bottoms(d0))
+            self._solve_compiled(d0, smp.qacc[0], 0, self.solver.bottoms(d0), False)
         if self._compiled_update:
             from gaitlab.synthesis._wbc_kernel import desired
 
@@ -407,7 +414,7 @@ class WholeBodyController:
         """
         import mujoco
 
-        if not self._compiled_update:
+        if not self._compiled_update or not self._plain:
             return None
         from gaitlab.synthesis._wbc_kernel import control_step, pack_control
 
@@ -540,14 +547,15 @@ class WholeBodyController:
                     "kij,j->ki", sk, jrd @ qv)
         return jac, jdv
 
-    def _solve_compiled(self, d, qdd_des: np.ndarray, i: int, pts: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_solve` by the compiled kernel (:func:`._wbc_kernel.plan`): the same
-        least squares, for the default options (no landing rows, foot totals, centre
-        of pressure prior or stance-leg weights)."""
+    def _solve_compiled(self, d, qdd_des: np.ndarray, i: int, pts: np.ndarray,
+                        with_plan: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_solve` by the compiled kernel (:func:`._wbc_kernel.plan`, or
+        :func:`._wbc_kernel.plan_prior` with the momentum plan's prior or the release):
+        the same least squares, for the default options (no landing rows, foot totals,
+        centre of pressure prior, stance-leg weights or the plan's wrench rows)."""
         import mujoco
 
-        from gaitlab.synthesis._wbc_kernel import plan
+        from gaitlab.synthesis._wbc_kernel import plan, plan_prior
 
         m = self.ch.model
         sol = self.solver
@@ -558,11 +566,26 @@ class WholeBodyController:
             mujoco.mj_jac(m, d, self._fjp[f], self._fjr[f], xpos[body], body)
             if self._jacdot:
                 mujoco.mj_jacDot(m, d, self._fjpd[f], self._fjrd[f], xpos[body], body)
-        gen, force, qdd = plan(self._full, d.qfrc_bias, d.qvel, pts, touching, sol.foot_of,
-                               self._fjp, self._fjr, self._fjpd, self._fjrd,
-                               xpos[sol.feet], self._jacdot, self._standing[i],
-                               self._unloading_used[i], self._wt, qdd_des, self._ref_f[i],
-                               self.assist, self._prm)
+        if self._plain:
+            gen, force, qdd = plan(self._full, d.qfrc_bias, d.qvel, pts, touching,
+                                   sol.foot_of, self._fjp, self._fjr, self._fjpd,
+                                   self._fjrd, xpos[sol.feet], self._jacdot,
+                                   self._standing[i], self._unloading_used[i], self._wt,
+                                   qdd_des, self._ref_f[i], self.assist, self._prm)
+        else:
+            mpc = self._mpc
+            if mpc is not None and with_plan:
+                self._replan(d, i, pts)
+                self._prior[:] = mpc.plan_force
+                self._prior_w[:] = np.where(mpc.plan_on,
+                                            max(self.settings.mpc_weight, 1e-6), 0.0)
+            self.last_kernel_args = (
+                self._full, d.qfrc_bias, d.qvel, pts, touching, sol.foot_of, self._fjp,
+                self._fjr, self._fjpd, self._fjrd, xpos[sol.feet], self._jacdot,
+                self._standing[i], self._unloading_used[i], self._wt, qdd_des,
+                self._ref_f[i], self.assist, self._prm, self._prior, self._prior_w,
+                self._ref_z[i], self._rel)
+            gen, force, qdd = plan_prior(*self.last_kernel_args)
         self.last_qdd = qdd
         return gen[self._di], force
 
@@ -772,10 +795,21 @@ class WholeBodyController:
         """The touching spheres' force prior from the momentum plan
         (:mod:`.momentum_mpc`), re-planned every ``mpc_interval`` steps: ``x0`` and
         ``winv`` (the solve's prior and inverse squared weights) changed in place."""
-        import mujoco
 
         mpc = self._mpc
         nv = self.ch.model.nv
+        self._replan(d, i, pts)
+        planned = mpc.plan_on[act]
+        idx = nv + 3 * np.flatnonzero(planned)[:, None] + np.arange(3)
+        x0[idx] = mpc.plan_force[act[planned]]
+        winv[idx] = 1.0 / max(self.settings.mpc_weight, 1e-6) ** 2
+
+    def _replan(self, d, i: int, pts: np.ndarray) -> None:
+        """A new momentum plan on the simulated state if ``mpc_interval`` steps have
+        passed since the last (or the simulation went back)."""
+        import mujoco
+
+        mpc = self._mpc
         if i - mpc.last_step >= self.settings.mpc_interval or i < mpc.last_step:
             mujoco.mj_subtreeVel(self.ch.model, d)
             rb = self._root_body
@@ -789,10 +823,6 @@ class WholeBodyController:
                         * centroidal_inertia(self.ch.model, d, com) @ self._ev)
             mpc.solve(i, com, d.subtree_linvel[rb].copy(), d.subtree_angmom[rb].copy(),
                       pts, pts[:, 2] - self.solver.floor < self.solver.margin, corr)
-        planned = mpc.plan_on[act]
-        idx = nv + 3 * np.flatnonzero(planned)[:, None] + np.arange(3)
-        x0[idx] = mpc.plan_force[act[planned]]
-        winv[idx] = 1.0 / max(self.settings.mpc_weight, 1e-6) ** 2
 
     def _root_assist(self, i: int, d, rot: np.ndarray, w_err: np.ndarray) -> None:
         """A weak PD on the pelvis pose (last resort, reported): world force, torque in the
