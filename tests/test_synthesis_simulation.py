@@ -356,6 +356,56 @@ def test_the_compiled_solve_with_the_plan_and_the_release_is_the_numpy_one(setup
     assert 0.8 < total.mean() / (72.6 * 9.81) < 1.2
 
 
+def test_the_compiled_plan_is_the_numpy_one(setup):
+    """The momentum plan's least squares built by _mpc_kernel.build_plan (compiled=True)
+    equals the numpy build (to 1e-12: sums in another order) and its py_func, on the
+    reference's states moved off it; the plans made from them are the same."""
+    from gaitlab.synthesis._mpc_kernel import build_plan
+
+    *_, ref, ch, morph = setup
+    smp = sample_reference(ch, ref, 0.0, 1.3)
+    ctl = WholeBodyController(ch, smp, None, _plan_setting(), 72.6, morph.leg_length_m)
+    mpc = ctl._mpc
+    assert mpc.compiled
+    d = mujoco.MjData(ch.model)
+    rng = np.random.default_rng(3)
+    sizes = set()
+    for k in range(0, smp.n, 23):
+        d.qpos[:], d.qvel[:] = smp.qpos[k], smp.qvel[k]
+        d.qpos[:3] += rng.normal(scale=0.005, size=3)
+        mujoco.mj_forward(ch.model, d)
+        mujoco.mj_subtreeVel(ch.model, d)
+        rb = ctl._root_body
+        com, vcom, am = (x[rb].copy() for x in (d.subtree_com, d.subtree_linvel,
+                                                 d.subtree_angmom))
+        pts = ctl.solver.bottoms(d)
+        touching = pts[:, 2] - ctl.solver.floor < ctl.solver.margin
+        dam = rng.normal(scale=0.5, size=3)
+        steps = np.minimum(k + mpc.kstep * np.arange(mpc.nk + 1), mpc.n - 1)
+        args = (k, com, vcom, am, dam, pts, touching, steps, mpc.pts, mpc.standing,
+                mpc.foot_of, mpc.floor, mpc.contact_m, mpc.com, mpc.vcom, mpc.am, mpc.ref_f,
+                mpc.gen, mpc.ridge, mpc.dt, mpc.mass, mpc.g, mpc.wp, mpc.wv, mpc.wl)
+        got = build_plan(*args)
+        for a, b in zip(got, build_plan.py_func(*args), strict=True):
+            np.testing.assert_array_equal(a, b)
+        want = mpc._build(k, steps, com, vcom, am, dam, pts, touching)
+        assert got[0].shape == want[0].shape
+        np.testing.assert_array_equal(got[2], want[2])
+        for a, b in ((got[0], want[0]), (got[1], want[1]), (got[3], want[3])):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+        sizes.add(got[0].shape[1])
+        plans = []
+        for compiled in (True, False):
+            mpc.compiled = compiled
+            f, on = mpc.solve(k, com, vcom, am, pts, touching, dam)
+            plans.append((f.copy(), on.copy(), mpc.plan_wrench.copy()))
+        mpc.compiled = True
+        assert np.array_equal(plans[0][1], plans[1][1])
+        np.testing.assert_allclose(plans[0][0], plans[1][0], atol=1e-7)
+        np.testing.assert_allclose(plans[0][2], plans[1][2], atol=1e-7)
+    assert len(sizes) > 3 and max(sizes) > 200  # the schedule changes along the walk
+
+
 def test_the_kernels_rotation_error_is_mujocos():
     from gaitlab.synthesis._wbc_kernel import rotation_error
 

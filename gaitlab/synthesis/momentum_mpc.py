@@ -119,6 +119,7 @@ class MomentumPlanner:
         self.plan_on = np.zeros(self.foot_of.size, bool)
         self.solves = 0
         self.last_step = -(10 ** 9)  # the step of the last plan
+        self.compiled = bool(st.compiled)
 
     def solve(self, i: int, com: np.ndarray, vcom: np.ndarray, am: np.ndarray,
               pts: np.ndarray, touching: np.ndarray, am_correction: np.ndarray | None = None
@@ -132,10 +133,44 @@ class MomentumPlanner:
         one ``(k,)`` (also kept as ``plan_force`` / ``plan_on``)."""
         from scipy.optimize import nnls
 
-        n, nk, ks = self.n, self.nk, self.kstep
-        steps = np.minimum(i + ks * np.arange(nk + 1), n - 1)
+        steps = np.minimum(i + self.kstep * np.arange(self.nk + 1), self.n - 1)
+        dam = np.zeros(3) if am_correction is None else np.asarray(am_correction, float)
+        if self.compiled:
+            from gaitlab.synthesis._mpc_kernel import build_plan
+
+            amat, bvec, a0, fm0 = build_plan(
+                i, com, vcom, am, dam, pts, touching, steps, self.pts, self.standing,
+                self.foot_of, self.floor, self.contact_m, self.com, self.vcom, self.am,
+                self.ref_f, self.gen, self.ridge, self.dt, self.mass, self.g, self.wp,
+                self.wv, self.wl)
+        else:
+            amat, bvec, a0, fm0 = self._build(i, steps, com, vcom, am, dam, pts, touching)
+        nvar = amat.shape[1]
+        if nvar == 0:
+            self.plan_force[:] = 0.0
+            self.plan_on[:] = False
+            return self.plan_force, self.plan_on
+        x, _ = nnls(amat, bvec, maxiter=10 * nvar)
+        self.solves += 1
+        self.last_step = i
+        self.plan_force[:] = 0.0
+        self.plan_on[:] = False
+        for s, sph in enumerate(a0):
+            self.plan_force[sph] = self.gen @ x[4 * s:4 * s + 4]
+        self.plan_on[a0] = True
+        # the first knot's total force and moment about the centre of mass
+        self.plan_wrench = fm0 @ x
+        self.plan_com = com
+        return self.plan_force, self.plan_on
+
+    def _build(self, i: int, steps: np.ndarray, com: np.ndarray, vcom: np.ndarray,
+               am: np.ndarray, dam: np.ndarray, pts: np.ndarray, touching: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The plan's NNLS in numpy (what :func:`._mpc_kernel.build_plan` compiles):
+        ``amat``, ``bvec``, the first knot's spheres and its edges' total force and
+        moment about the centre of mass ``(6, nvar)``."""
+        nk = self.nk
         err = com - self.com[i]
-        dam = np.zeros(3) if am_correction is None else am_correction
         shift = np.array([err[0], err[1], 0.0])
         # which spheres can push at each knot, and where
         avail, where = [], []
@@ -154,10 +189,6 @@ class MomentumPlanner:
             avail.append(np.flatnonzero(on))
             where.append(p)
         nvar = 4 * sum(a.size for a in avail)
-        if nvar == 0:
-            self.plan_force[:] = 0.0
-            self.plan_on[:] = False
-            return self.plan_force, self.plan_on
         # per knot: total force (3, nvar) and moment about the predicted centre of mass
         fmat = np.zeros((nk, 3, nvar))
         mmat = np.zeros((nk, 3, nvar))
@@ -205,18 +236,6 @@ class MomentumPlanner:
             rows_a += [self.wp * pa, self.wv * va, self.wl * la]
             rows_b += [self.wp * (self.com[j] - pb), self.wv * (self.vcom[j] - vb),
                        self.wl * (self.am[j] + dam - am)]
-        amat = np.vstack(rows_a + rid_a)
+        amat = np.vstack(rows_a + rid_a) if nvar else np.zeros((9 * nk, 0))
         bvec = np.concatenate(rows_b + rid_b)
-        x, _ = nnls(amat, bvec, maxiter=10 * nvar)
-        self.solves += 1
-        self.last_step = i
-        a0 = avail[0]
-        self.plan_force[:] = 0.0
-        self.plan_on[:] = False
-        for s, sph in enumerate(a0):
-            self.plan_force[sph] = self.gen @ x[4 * s:4 * s + 4]
-        self.plan_on[a0] = True
-        # the first knot's total force and moment about the centre of mass
-        self.plan_wrench = np.concatenate([fmat[0] @ x, mmat[0] @ x])
-        self.plan_com = com
-        return self.plan_force, self.plan_on
+        return amat, bvec, avail[0], np.vstack([fmat[0], mmat[0]])
