@@ -9,9 +9,11 @@ divergence checks), fastest of several runs, in wall-clock and CPU time, and the
 job with the controller's set-up; the preparation (analysis, reference, contact-consistent
 feedforward) is timed once and printed beside it.  Also printed: ``mj_step`` alone on
 the same model and state (the physics' own bound on the real-time factor) and the
-controller's share of a step.
+controller's share of a step.  ``--momentum-plan`` also runs the opt-in momentum plan
+(docs/findings/resynthesis.md round 4's setting, on its centre-of-mass-holding reference,
+2 ms step) in the same run, its real-time factor printed beside the default's.
 
-    python benchmarks/bench_resynthesis.py [--runs N] [--cycles N]
+    python benchmarks/bench_resynthesis.py [--runs N] [--cycles N] [--momentum-plan]
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--cycles", type=int, default=2)
+    parser.add_argument("--momentum-plan", action="store_true",
+                        help="also time round 4's momentum plan setting (opt-in)")
     args = parser.parse_args(argv)
     check_data()
 
@@ -84,7 +88,22 @@ def main(argv: list[str] | None = None) -> int:
     duration = args.cycles * gait_cycle_s(ref)
     morph = Morphology(MASS_KG, leg_length(res.angles.skeleton, ref.q, floor))
     results = {}
-    for h in (settings.timestep_s, 0.001):
+    runs = [("", ref, settings.controller, h) for h in (settings.timestep_s, 0.001)]
+    if args.momentum_plan:
+        from dataclasses import replace
+
+        from gaitlab.synthesis.reference import ReferenceSettings
+        from gaitlab.synthesis.resynthesis import default_controller
+
+        plan_ref = prepare_reference(res.angles.skeleton, res.body, res.angles.q, res.time,
+                                     grf, floor, settings=ReferenceSettings(com_weight=3.0))
+        plan = replace(default_controller(), mpc_horizon_s=0.3, mpc_dt_s=0.02,
+                       mpc_interval=5, mpc_com_frequency_hz=2.0, mpc_angular_weight=1.0,
+                       mpc_weight=0.5, mpc_ridge=0.1, mpc_orientation_hz=1.0,
+                       release_unloaded=True, release_reference_m=0.005)
+        runs.append(("momentum plan, ", plan_ref, plan, settings.timestep_s))
+    for label, ref, controller, h in runs:
+        key = ("plan_" if label else "") + f"{h * 1000:g}ms"
         ch = build_mujoco_model(res.angles.skeleton, res.body, ref.soles, floor,
                                 contact=settings.contact, timestep_s=h)
         t0 = time.perf_counter()
@@ -94,9 +113,8 @@ def main(argv: list[str] | None = None) -> int:
 
         loops = []
 
-        def run_once(ch=ch, smp=smp, ff=ff, loops=loops):
-            ctl = WholeBodyController(ch, smp, ff, settings.controller, MASS_KG,
-                                      morph.leg_length_m)
+        def run_once(ch=ch, smp=smp, ff=ff, loops=loops, controller=controller):
+            ctl = WholeBodyController(ch, smp, ff, controller, MASS_KG, morph.leg_length_m)
             try:
                 sim = run_job(simulate(ch, ctl, smp))
             except PhysicsError as exc:  # timed all the same, up to the fall
@@ -107,9 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         job = best_of(run_once, runs=args.runs)
         sim = run_once()
         if isinstance(sim, Exception):
-            print(f"step {h * 1000:g} ms: the default controller FELL ({sim}); the time "
+            print(f"{label}step {h * 1000:g} ms: the controller FELL ({sim}); the time "
                   "below covers the simulation up to the fall")
-            results[f"{h * 1000:g}ms"] = {"fell": str(sim), "wall_s": round(job.wall_s, 4)}
+            results[key] = {"fell": str(sim), "wall_s": round(job.wall_s, 4)}
             continue
         # the loop alone (controller + MuJoCo + recording + checks), fastest run; its CPU
         # time scaled by the job's CPU/wall ratio
@@ -120,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         # 0.5 s of it: the uncontrolled body collapses and, tangled on the floor, becomes
         # unstable after ~0.7 s (MuJoCo then resets it with a warning)
         d = mujoco.MjData(ch.model)
-        WholeBodyController(ch, smp, ff, settings.controller, MASS_KG, morph.leg_length_m)
+        WholeBodyController(ch, smp, ff, controller, MASS_KG, morph.leg_length_m)
         steps = min(int(round(0.5 / h)), smp.n - 1)
 
         def steps_only(m=ch.model, d=d, steps=steps, q0=smp.qpos[0], v0=smp.qvel[0]):
@@ -133,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         rtf = duration / timing.wall_s
         rtf_cpu = duration / max(timing.cpu_s, 1e-12)
         bound = h * steps / step_t.wall_s
-        results[f"{h * 1000:g}ms"] = {
+        results[key] = {
             "simulated_s": round(duration, 4), "steps": int(smp.n - 1),
             "wall_s": round(timing.wall_s, 4), "cpu_s": round(timing.cpu_s, 4),
             "realtime_factor": round(rtf, 2), "realtime_factor_cpu": round(rtf_cpu, 2),
@@ -148,18 +166,21 @@ def main(argv: list[str] | None = None) -> int:
                 sim.assist[:, :3] ** 2, axis=1))) / (MASS_KG * 9.81)), 2),
             "pelvis_drop_max_cm": round(float(100 * np.max(smp.qpos[1:, 2] - sim.qpos[:, 2])),
                                         2)}
-        print(f"step {h * 1000:g} ms: {duration:.2f} s simulated in {timing.wall_s:.3f} s "
+        print(f"{label}step {h * 1000:g} ms: {duration:.2f} s simulated in {timing.wall_s:.3f} s "
               f"wall ({timing.cpu_s:.3f} s CPU), fastest of {timing.runs}: "
               f"{rtf:.1f}x real time ({rtf_cpu:.1f}x per CPU second); target >= 20x: "
               f"{'met' if rtf >= 20 else 'NOT met'}")
         print(f"    the whole job, with the controller's set-up (reference tables, kernel "
               f"inputs): {job.wall_s:.3f} s = {duration / job.wall_s:.1f}x")
         print(f"    the controller (a compiled contact solve per step + its Python glue) takes "
-              f"{100 * results[f'{h * 1000:g}ms']['controller_share_of_step']:.0f} % of "
+              f"{100 * results[key]['controller_share_of_step']:.0f} % of "
               "the loop")
         print(f"    mj_step alone {step_t.wall_s / steps * 1e6:.1f} us/step: the physics "
               f"bounds this step at {bound:.1f}x; feedforward (inverse dynamics) "
               f"{t_ff:.3f} s once")
+    if args.momentum_plan and "realtime_factor" in results.get("plan_2ms", {}):
+        print(f"real time, same run: default {results['2ms'].get('realtime_factor')}x, "
+              f"momentum plan {results['plan_2ms']['realtime_factor']}x (2 ms step)")
     print(f"preparation, once: analysis {t_analysis:.2f} s, reference {t_reference:.2f} s")
     print(json.dumps({"benchmark": "resynthesis", "analysis_s": round(t_analysis, 3),
                       "reference_s": round(t_reference, 3), **results}))
