@@ -32,8 +32,11 @@ orientation.
 The first knot's forces are the plan the whole-body solve is pulled towards (the prior of
 its sphere forces, ``mpc_weight`` per N): the posture is still solved together with the
 forces, so the pelvis is not tracked twice (``mpc_wrench_weight`` also holds their total
-wrench about the centre of mass at the plan's).  The plan runs in numpy and scipy, at
-about half real time with 20 ms knots: it is an experiment, not the default
+wrench about the centre of mass at the plan's).  With ``compiled`` the least squares is
+built by :func:`._mpc_kernel.build_plan` (~0.1 ms; the numpy build :meth:`_build` gives the
+same matrix to 1e-12) and the whole-body solve is the compiled one; the NNLS itself
+(``scipy.optimize.nnls``, ~7.5 ms for ~250 unknowns) then takes ~80 % of the simulation,
+which runs at about real time with 20 ms knots: it is an experiment, not the default
 (``docs/findings/resynthesis.md``, round 4).
 """
 
