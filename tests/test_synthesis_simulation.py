@@ -242,7 +242,7 @@ def test_the_momentum_plan_is_opt_in_and_carries_the_centre_of_mass(setup):
     """mpc_horizon_s > 0: the sole spheres' forces planned over a horizon for the
     reference's centre of mass and angular momentum (gaitlab.synthesis.momentum_mpc),
     the whole-body solve pulled towards them; release_unloaded: a touching sphere given
-    no force may leave the floor.  The numpy solve; off by default."""
+    no force may leave the floor.  The compiled solve; the plan is off by default."""
     from gaitlab.synthesis.momentum_mpc import centroidal_inertia
 
     *_, ref, ch, morph = setup
