@@ -90,18 +90,12 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     runs = [("", ref, settings.controller, h) for h in (settings.timestep_s, 0.001)]
     if args.momentum_plan:
-        from dataclasses import replace
+        from gaitlab.synthesis.resynthesis import with_balance
 
-        from gaitlab.synthesis.reference import ReferenceSettings
-        from gaitlab.synthesis.resynthesis import default_controller
-
+        plan = with_balance(settings, "momentum-plan")
         plan_ref = prepare_reference(res.angles.skeleton, res.body, res.angles.q, res.time,
-                                     grf, floor, settings=ReferenceSettings(com_weight=3.0))
-        plan = replace(default_controller(), mpc_horizon_s=0.3, mpc_dt_s=0.02,
-                       mpc_interval=5, mpc_com_frequency_hz=2.0, mpc_angular_weight=1.0,
-                       mpc_weight=0.5, mpc_ridge=0.1, mpc_orientation_hz=1.0,
-                       release_unloaded=True, release_reference_m=0.005)
-        runs.append(("momentum plan, ", plan_ref, plan, settings.timestep_s))
+                                     grf, floor, settings=plan.reference)
+        runs.append(("momentum plan, ", plan_ref, plan.controller, settings.timestep_s))
     for label, ref, controller, h in runs:
         key = ("plan_" if label else "") + f"{h * 1000:g}ms"
         ch = build_mujoco_model(res.angles.skeleton, res.body, ref.soles, floor,

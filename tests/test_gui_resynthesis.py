@@ -240,3 +240,22 @@ def test_the_browser_menu_resynthesizes_the_trial_it_was_opened_on(window, proje
     dlg.close()
     two = window.browser.build_menu([tid, window.project.trial(SOURCE).id])
     assert not [a for a in two.actions() if a.text() == "Resynthesize…"][0].isEnabled()
+
+
+def test_the_dialog_offers_the_balance_strategies(window, project_dir):
+    """The "Balance" choice: the core's strategies (BALANCE), the default first; the
+    momentum plan gives the settings ``with_balance`` makes."""
+    from gaitlab_ui.resynthesis_dialog import BALANCE_CHOICES
+
+    from gaitlab.synthesis.resynthesis import BALANCE, ResynthesisSettings, with_balance
+
+    dlg = _dialog(window, project_dir)
+    assert [k for k, _ in BALANCE_CHOICES] == list(BALANCE)
+    assert dlg.balance.currentData() == "whole-body"
+    assert dlg.settings().reference.com_weight == ResynthesisSettings().reference.com_weight
+    dlg.balance.setCurrentIndex(dlg.balance.findData("momentum-plan"))
+    got = dlg.settings()
+    want = with_balance(ResynthesisSettings(cycles=got.cycles), "momentum-plan")
+    assert got.controller == want.controller and got.reference == want.reference
+    assert got.controller.mpc_horizon_s > 0
+    dlg.close()

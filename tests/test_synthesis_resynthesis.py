@@ -157,3 +157,39 @@ def test_the_new_trial_is_analysed_by_gaitlab(source, capsys):
         print("\nresynthesis", {k: rep[k] for k in keys}, rep["round_trip"],
               rep["grf_estimate_vs_contact"]["total_vertical_r"])
     assert "reconstruction_error_cm" in rep["analysis"]
+
+
+def test_the_momentum_plan_balance_needs_less_feedback_and_follows_the_plates(source):
+    """``with_balance(..., "momentum-plan")`` (``gaitlab resynthesize --balance
+    momentum-plan``): the centre-of-mass-holding reference and the momentum plan.  Same
+    character, two cycles (reached: 2.84 deg, 0.59 cm, share 0.324, r 0.883, round trip
+    0.32 %; the default: 1.74 deg, 1.04 cm, 0.400, 0.685, 0.74 %)."""
+    from gaitlab.synthesis.resynthesis import with_balance
+
+    cap, res = source
+    settings = with_balance(ResynthesisSettings(cycles=2), "momentum-plan")
+    assert settings.reference.com_weight == 3.0 and settings.controller.mpc_horizon_s > 0
+    r = run_job(resynthesize_motion(res, cap, settings, analyse_result=False))
+    rep = r.report
+    assert len(rep.attempts) == 1 and rep.attempts[0]["fell_at_s"] is None
+    assert rep.assist_force_rms_pct_bw == 0.0
+    assert rep.joint_rmse_deg < 3.0 and rep.pelvis_error_cm_rms < 1.0
+    # below the default's 0.40 and above its 0.69 (targets 0.3 and 0.95: not met)
+    assert rep.feedback_share < 0.34 and rep.grf_vertical_r > 0.86
+    assert rep.round_trip["torque_error_pct_of_rms_filtered"] < 1.0
+    with pytest.raises(ParameterError, match="balance"):
+        with_balance(ResynthesisSettings(), "hover")
+
+
+def test_the_command_line_offers_every_balance_strategy():
+    import argparse
+
+    from gaitlab.cli.commands import resynthesize as command
+    from gaitlab.synthesis.resynthesis import BALANCE
+
+    parser = argparse.ArgumentParser()
+    command.add_arguments(parser)
+    action = next(a for a in parser._actions if a.dest == "balance")
+    assert tuple(action.choices) == tuple(BALANCE) and action.default == "whole-body"
+    assert parser.parse_args(["p", "t", "--balance", "momentum-plan"]).balance == \
+        "momentum-plan"

@@ -55,6 +55,10 @@ log = logging.getLogger(__name__)
 
 #: From this fraction on the core's job writes the new trial: no cancel point after it.
 STORING_FRACTION = 0.96
+#: The balance strategies offered (keys of gaitlab.synthesis.resynthesis.BALANCE), with
+#: their labels.
+BALANCE_CHOICES = (("whole-body", "Whole-body solve (default)"),
+                   ("momentum-plan", "Momentum plan (slower)"))
 #: The core's limits on the target character (ResynthesisSettings.validate).
 SCALE_RANGE = (0.5, 2.0)
 MASS_RANGE_KG = (10.0, 300.0)
@@ -189,6 +193,14 @@ class ResynthesisDialog(QDialog, ShowsJob):
         self.cycles.setRange(1, 20)
         self.cycles.setValue(2)
         self.cycles.setToolTip("Gait cycles to simulate from the trial's first frame")
+        self.balance = QComboBox(self)
+        for key, text in BALANCE_CHOICES:
+            self.balance.addItem(text, key)
+        self.balance.setToolTip(
+            "How the simulated body keeps its balance: the whole-body solve (default, "
+            "about 20x real time), or the momentum plan, which plans the soles' forces "
+            "0.3 s ahead on a reference holding the centre of mass (less feedback, a "
+            "contact GRF closer to the plates, about real time)")
         self.name = QLineEdit(self)
         self.name.setPlaceholderText(f"{self.source.name}-resynth")
         self.target_note = QLabel("", self)
@@ -206,6 +218,7 @@ class ResynthesisDialog(QDialog, ShowsJob):
         form.addRow("Mass", self.mass)
         form.addRow("", self.target_note)
         form.addRow("Gait cycles", self.cycles)
+        form.addRow("Balance", self.balance)
         form.addRow("New trial's name", self.name)
 
         self.progress = QProgressBar(self)
@@ -328,11 +341,12 @@ class ResynthesisDialog(QDialog, ShowsJob):
     def settings(self):
         """The :class:`~gaitlab.synthesis.resynthesis.ResynthesisSettings` of the form
         (validated: a bad value raises :class:`~gaitlab.errors.ParameterError`)."""
-        from gaitlab.synthesis.resynthesis import ResynthesisSettings
+        from gaitlab.synthesis.resynthesis import ResynthesisSettings, with_balance
 
         scale, mass = self.target_values()
-        return ResynthesisSettings(target_mass_kg=mass, scale=scale,
-                                   cycles=int(self.cycles.value())).validate()
+        return with_balance(ResynthesisSettings(target_mass_kg=mass, scale=scale,
+                                                cycles=int(self.cycles.value())),
+                            self.balance.currentData()).validate()
 
     # ------------------------------------------------------------------ running
 
@@ -361,7 +375,8 @@ class ResynthesisDialog(QDialog, ShowsJob):
         return worker
 
     def _set_running(self, on: bool) -> None:
-        for w in (self.target, self.cycles, self.name, self.run_button, self.close_button):
+        for w in (self.target, self.cycles, self.balance, self.name, self.run_button,
+                  self.close_button):
             w.setEnabled(not on)
         self._on_target()
 

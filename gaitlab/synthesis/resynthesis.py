@@ -30,6 +30,7 @@ new ``resynthesized`` trial) are jobs yielding :class:`~gaitlab.jobs.Progress`:
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
@@ -71,7 +72,10 @@ __all__ = [
     "resynthesize_motion",
     "resynthesize",
     "default_controller",
+    "momentum_plan_controller",
     "pd_controller",
+    "BALANCE",
+    "with_balance",
     "ASSIST_ESCALATION",
     "body_motion_of",
     "applied_torques",
@@ -105,6 +109,26 @@ def default_controller() -> ControllerSettings:
         release_load_fraction=0.25, separation_speed_m_s=0.0386,
         assist_stiffness=0.0, assist_damping=0.0, assist_rot_stiffness=0.0,
         assist_rot_damping=0.0)
+
+
+def momentum_plan_controller() -> ControllerSettings:
+    """The default controller with the opt-in momentum plan of round 4
+    (``docs/findings/resynthesis.md``; :mod:`gaitlab.synthesis.momentum_mpc`): every
+    5 steps (10 ms) the sole spheres' forces planned over the next 0.3 s (20 ms knots)
+    for the reference's centre of mass (2 Hz) and angular momentum with the pelvis'
+    orientation (1 Hz), the whole-body solve pulled towards the plan's first knot, and a
+    sphere the solve leaves unloaded let go where the reference lifts it (5 mm), so that
+    the foot rolls.  Meant for the centre-of-mass-holding reference (:data:`BALANCE`).
+
+    On ``subject01_walk1`` (two cycles, no assist) it lowers the feedback share from
+    0.40 to 0.32 and raises the contact GRF's r against the plates from 0.69 to 0.88 for
+    the same character (x0.9 / 55 kg: 0.42 to 0.32, 0.70 to 0.86), with joints 2.8 deg
+    against 1.7 (the reference's own re-planting) -- and runs at ~1.3x real time
+    instead of ~22x."""
+    return replace(default_controller(), mpc_horizon_s=0.3, mpc_dt_s=0.02,
+                   mpc_interval=5, mpc_com_frequency_hz=2.0, mpc_angular_weight=1.0,
+                   mpc_weight=0.5, mpc_ridge=0.1, mpc_orientation_hz=1.0,
+                   release_unloaded=True, release_reference_m=0.005)
 
 
 #: Root-assist gains (stiffness N/m per kg, damping N·s/m per kg, rotational stiffness x
@@ -175,6 +199,28 @@ class ResynthesisSettings:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+#: The balance strategies a resynthesis can use, by name: the reference it tracks and the
+#: controller that tracks it.  ``whole-body`` (the default): the weighted whole-body
+#: solve on the re-planted source; ``momentum-plan``: the momentum plan of
+#: :func:`momentum_plan_controller` on a reference holding the source's centre of mass
+#: (``ReferenceSettings.com_weight`` 3), slower but with less feedback and a contact GRF
+#: closer to the plates.
+BALANCE: dict[str, tuple[ReferenceSettings, Callable[[], ControllerSettings]]] = {
+    "whole-body": (ReferenceSettings(), default_controller),
+    "momentum-plan": (ReferenceSettings(com_weight=3.0), momentum_plan_controller),
+}
+
+
+def with_balance(settings: ResynthesisSettings, balance: str) -> ResynthesisSettings:
+    """``settings`` with the reference and controller of the named strategy
+    (:data:`BALANCE`); the rest (target, cycles, contact, step) kept."""
+    if balance not in BALANCE:
+        raise ParameterError("balance", balance, f"one of {', '.join(BALANCE)}")
+    reference, controller = BALANCE[balance]
+    return replace(settings, reference=reference, controller=controller())
+
 
 
 # --------------------------------------------------------------------------- inputs

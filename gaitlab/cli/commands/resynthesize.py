@@ -1,5 +1,9 @@
 """``gaitlab resynthesize PROJECT TRIAL``: walk a trial again by forward dynamics (MuJoCo).
 
+``--balance momentum-plan`` uses the opt-in momentum plan
+(:func:`gaitlab.synthesis.resynthesis.momentum_plan_controller`) instead of the default
+whole-body solve.
+
 Creates a trial of kind ``resynthesized`` (parent: TRIAL; parameters: the target
 character and every setting) and prints its id and its report: tracking error against
 the source, the share of the torque that came from feedback, the root assist (the
@@ -42,6 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="no root assist at all (the simulation may then fall)")
     parser.add_argument("--normalise", choices=("mass", "dimensionless"), default="mass",
                         help="feedforward normalisation (default mass, the method's)")
+    parser.add_argument("--balance", choices=("whole-body", "momentum-plan"),
+                        default="whole-body",
+                        help="balance strategy: whole-body (default, ~20x real time) or "
+                             "momentum-plan (the sole forces planned 0.3 s ahead on a "
+                             "reference holding the centre of mass: less feedback, contact "
+                             "GRF closer to the plates, ~1x real time)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -60,10 +70,15 @@ def run(args: argparse.Namespace) -> int:
     from gaitlab.cli.progress import ProgressBar
     from gaitlab.database.project import Project
     from gaitlab.jobs import run_job
-    from gaitlab.synthesis.resynthesis import ResynthesisSettings, resynthesize
+    from gaitlab.synthesis.resynthesis import (
+        ResynthesisSettings,
+        resynthesize,
+        with_balance,
+    )
 
-    settings = ResynthesisSettings(target_mass_kg=args.target_mass, scale=args.scale,
-                                   cycles=args.cycles)
+    settings = with_balance(ResynthesisSettings(target_mass_kg=args.target_mass,
+                                                scale=args.scale, cycles=args.cycles),
+                            args.balance)
     ctl = replace(settings.controller, normalise=args.normalise)
     if args.no_assist:
         ctl = replace(ctl, assist_stiffness=0.0, assist_damping=0.0,
