@@ -13,6 +13,7 @@ from numba.core.registry import CPUDispatcher
 
 from gaitlab.capture import _lab_kernels as K
 from gaitlab.capture import lab_frame as LF
+from gaitlab.capture.model import LabFrame
 from gaitlab.io import read_capture
 
 
@@ -197,3 +198,101 @@ def test_median_group_offset_equals_numpy(seed, quiet):
         for f in (K.median_group_offset, K.median_group_offset.py_func):
             assert _same(f(p, ia, ib), want)
         assert _same(LF._median_group_offset(p, list(ia), list(ib)), want)
+
+
+def _walk(rng, n, k):
+    """Smooth marker paths (m): velocities of a few decimetres a second at 60 Hz."""
+    p = np.cumsum(rng.normal(size=(n, k, 3)) * 0.003, axis=0) + rng.normal(size=(1, k, 3))
+    p[rng.random((n, k)) < rng.uniform(0, 0.4)] = np.nan
+    return p
+
+
+class _Stub:
+    """The few ``_Motion`` attributes the path and belt-speed cues read."""
+
+    def __init__(self, pos, body, dt):
+        self.pos, self.body, self.dt, self.n_frames = pos, body, dt, pos.shape[0]
+
+    relative = LF._Motion.relative
+    lab_velocity = LF._Motion.lab_velocity
+
+
+def _relative_path_numpy(m, idx, horiz, k):
+    rel = m.relative(idx)[::k][..., horiz]
+    if rel.shape[0] < 2:
+        return 0.0
+    step = np.linalg.norm(np.diff(rel, axis=0), axis=2)
+    # (the mean by column_nanmean, the median by _median_of, as the method took them
+    # before its kernel: they are compared with numpy above)
+    per_marker = np.where(np.isfinite(step).any(axis=0), K.column_nanmean(step), np.nan)
+    path = per_marker * step.shape[0]
+    return LF._median_of(path) if np.isfinite(path).any() else 0.0
+
+
+def _belt_speed_numpy(m, feet, up, forward):
+    vel = m.lab_velocity(feet)
+    h = m.pos[:-1, feet, :] @ up
+    lo, hi = np.nanpercentile(h, (5, 95), axis=0)
+    stance = (h <= lo + 0.25 * (hi - lo)) & (np.abs(vel @ up) < 0.25)
+    v = (vel @ forward)[stance]
+    v = v[np.isfinite(v)]
+    return -float(np.median(v)) if v.size >= 5 else None
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_path_and_belt_kernels_equal_numpy(seed, quiet):
+    """The feet's path relative to the body and the stance feet's speed (compiled)
+    against the numpy steps they replace, and each kernel against its source."""
+    rng = np.random.default_rng(300 + seed)
+    believed = 0
+    for trial in range(60):
+        n, k = int(rng.integers(3, 90)), int(rng.integers(1, 12))
+        m = _Stub(_walk(rng, n, k), rng.normal(size=(n, 3)) * 0.01, 1 / 60)
+        if trial % 5 == 0:
+            m.pos[:, 0] = np.nan
+        idx = rng.choice(k, size=int(rng.integers(1, k + 1)), replace=False)
+        a, b = rng.choice(3, 2, replace=False)
+        up, fwd = np.zeros(3), np.zeros(3)
+        up[a], fwd[b] = rng.choice([-1.0, 1.0]), rng.choice([-1.0, 1.0])
+        horiz = [i for i in range(3) if i != a]
+        # the method (every 6th frame at 60 Hz), then the kernel at other strides
+        assert _same(LF._Motion.relative_path(m, idx, horiz),
+                     _relative_path_numpy(m, idx, horiz, 6))
+        stride = int(rng.integers(1, 8))
+        want = _relative_path_numpy(m, idx, horiz, stride)
+        ii = idx.astype(np.int64)
+        for f in (K.relative_path, K.relative_path.py_func):
+            r = f(m.pos, ii, m.body, stride, horiz[0], horiz[1])
+            assert _same(0.0 if r == -1.0 else r, want)
+        want_b = _belt_speed_numpy(m, idx, up, fwd)
+        got_b = LF._belt_speed(m, idx, up, fwd)
+        assert (want_b is None and got_b is None) or _same(got_b, want_b)
+        believed += want_b is not None
+        h = K.feet_heights(m.pos, ii, up)
+        assert _same(h, K.feet_heights.py_func(m.pos, ii, up))
+        lo, hi = LF._nanpercentiles(h, (5, 95))
+        assert _same(np.array(K.stance_speed(m.pos, ii, m.dt, up, fwd, h, lo, hi)),
+                     np.array(K.stance_speed.py_func(m.pos, ii, m.dt, up, fwd, h, lo, hi)))
+    assert believed >= 10  # the stance cue was met, not only refused
+
+
+def test_correlation_and_axes_equal_numpy():
+    """The geometric cue's correlation and the lab frame's left axis against
+    ``np.corrcoef`` and ``np.cross``."""
+    rng = np.random.default_rng(7)
+    for n in range(2, 120):
+        x, y = rng.normal(size=n), rng.normal(size=n) * rng.uniform(0.01, 10)
+        if n % 7 == 0:
+            y = 2 * x + 1
+        assert LF._correlation(x, y) == float(np.corrcoef(x, y)[0, 1])
+    for a in "XYZ":
+        for b in "XYZ".replace(a, ""):
+            for sa in "+-":
+                for sb in "+-":
+                    up = np.zeros(3)
+                    up["XYZ".index(a)] = 1.0 if sa == "+" else -1.0
+                    fwd = np.zeros(3)
+                    fwd["XYZ".index(b)] = 1.0 if sb == "+" else -1.0
+                    want = np.vstack([fwd, np.cross(up, fwd), up])
+                    got = LabFrame.from_axes(sa + a, sb + b).rotation
+                    assert got.tobytes() == want.tobytes()

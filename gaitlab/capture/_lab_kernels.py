@@ -16,7 +16,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["median_lanes", "percentile_columns", "group_mean", "marker_std_max", "median_middle",
-           "nan_to_num", "column_nanmean", "finite_fraction", "median_group_offset"]
+           "nan_to_num", "column_nanmean", "finite_fraction", "median_group_offset",
+           "relative_path", "feet_heights", "stance_speed"]
 
 _BIG = float(np.finfo(float).max)
 
@@ -359,3 +360,108 @@ def median_group_offset(pos, ia, ib):  # pragma: no cover - compiled
         else:
             out[i] = (lo + hi) / 2 + 0.0
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def relative_path(pos, idx, body, k, h0, h1):  # pragma: no cover - compiled
+    """``_Motion.relative_path``'s number: the markers ``idx`` of ``pos`` ``(n, m, 3)``
+    relative to ``body`` ``(n, 3)``, every ``k``-th frame, on the horizontal axes ``h0``,
+    ``h1``; per marker the steps' lengths (numpy's norm: the two squares added in
+    order), their mean over the steps that are not NaN (:func:`column_nanmean`'s sums;
+    NaN for a marker without a finite one) times the number of steps; and the median
+    of the markers' paths that are not NaN (:func:`median_lanes`' rule), or 0.0 when
+    none is finite.  -1.0 when fewer than two frames are sampled (the caller's 0.0)."""
+    rows = (pos.shape[0] + k - 1) // k
+    if rows < 2:
+        return -1.0
+    steps = rows - 1
+    mk = idx.size
+    path = np.empty(mk)
+    any_finite = False
+    for j in range(mk):
+        s = 0.0
+        c = 0
+        seen = False
+        for r in range(steps):
+            t0 = r * k
+            t1 = t0 + k
+            a0 = (pos[t1, idx[j], h0] - body[t1, h0]) - (pos[t0, idx[j], h0] - body[t0, h0])
+            a1 = (pos[t1, idx[j], h1] - body[t1, h1]) - (pos[t0, idx[j], h1] - body[t0, h1])
+            v = np.sqrt(a0 * a0 + a1 * a1)
+            if np.isfinite(v):
+                seen = True
+            if np.isnan(v):
+                v = 0.0
+            else:
+                c += 1
+            s += v
+        if seen:
+            p = (s / c) * steps
+        else:
+            p = np.nan
+        path[j] = p
+        if np.isfinite(p):
+            any_finite = True
+    if not any_finite:
+        return 0.0
+    buf = np.empty(mk)
+    c = 0
+    for j in range(mk):
+        if not np.isnan(path[j]):
+            buf[c] = path[j]
+            c += 1
+    srt = np.sort(buf[:c])
+    lo = srt[(c - 1) // 2]
+    hi = srt[c // 2]
+    if c % 2 == 1:
+        return lo + 0.0
+    return (lo + hi) / 2 + 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def feet_heights(pos, feet, up):  # pragma: no cover - compiled
+    """``pos[:-1, feet, :] @ up`` of ``pos`` ``(n, m, 3)`` and a unit axis vector ``up``
+    (one +-1, two zeros): per frame but the last and foot marker the three products
+    added in order; each product is exact (a coordinate times 0 or +-1), so this is the
+    product's value (its zero's sign aside, which no comparison sees)."""
+    n = pos.shape[0] - 1
+    out = np.empty((max(n, 0), feet.size))
+    for t in range(n):
+        for j in range(feet.size):
+            p = pos[t, feet[j]]
+            out[t, j] = p[0] * up[0] + p[1] * up[1] + p[2] * up[2]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def stance_speed(pos, feet, dt, up, forward, h, lo, hi):  # pragma: no cover - compiled
+    """:func:`lab_frame._belt_speed`'s median: the feet's lab velocity ``np.diff(pos[:,
+    feet, :], axis=0) / dt``; the samples in stance (height ``h`` at most ``lo + 0.25
+    (hi - lo)`` of their marker's, vertical speed ``|vel @ up|`` below 0.25 m/s) whose
+    forward velocity ``vel @ forward`` is finite; their median (:func:`median_lanes`'
+    rule) and count.  The products with the unit vectors as in :func:`feet_heights`."""
+    n = pos.shape[0] - 1
+    buf = np.empty(max(n, 0) * feet.size)
+    c = 0
+    for t in range(n):
+        for j in range(feet.size):
+            a = pos[t, feet[j]]
+            b = pos[t + 1, feet[j]]
+            v0 = (b[0] - a[0]) / dt
+            v1 = (b[1] - a[1]) / dt
+            v2 = (b[2] - a[2]) / dt
+            vu = v0 * up[0] + v1 * up[1] + v2 * up[2]
+            if not (h[t, j] <= lo[j] + 0.25 * (hi[j] - lo[j]) and np.abs(vu) < 0.25):
+                continue
+            vf = v0 * forward[0] + v1 * forward[1] + v2 * forward[2]
+            if np.isfinite(vf):
+                buf[c] = vf
+                c += 1
+    if c == 0:
+        return np.nan, 0
+    srt = np.sort(buf[:c])
+    lo_v = srt[(c - 1) // 2]
+    hi_v = srt[c // 2]
+    if c % 2 == 1:
+        return lo_v + 0.0, c
+    return (lo_v + hi_v) / 2 + 0.0, c

@@ -357,6 +357,11 @@ class _Motion:
         """Median over markers ``idx`` of their horizontal path relative to the body, m,
         sampled at ~10 Hz (so that marker jitter adds nothing) and scaled up for gaps."""
         k = max(1, int(round(0.1 / self.dt)))
+        if len(horiz) == 2 and self.pos.dtype == np.float64:
+            # compiled: the steps below and their median in one pass (the same values)
+            path = K.relative_path(self.pos, np.asarray(idx, dtype=np.int64), self.body, k,
+                                   int(horiz[0]), int(horiz[1]))
+            return 0.0 if path == -1.0 else float(path)
         rel = self.relative(idx)[::k][..., horiz]
         if rel.shape[0] < 2:
             return 0.0
@@ -378,6 +383,25 @@ class _Motion:
         return np.diff(self.pos[:, idx, :], axis=0) / self.dt
 
 
+def _correlation(x: np.ndarray, y: np.ndarray) -> float:
+    """``np.corrcoef(x, y)[0, 1]`` of two 1-D float arrays of the same length (n >= 2),
+    the same value: numpy's own steps (``np.cov``: the rows centred on their means, their
+    products by ``np.dot``, divided by n - 1; then each divided by the two standard
+    deviations and clipped to [-1, 1]) without ``cov``'s and ``average``'s argument
+    handling (~70 us of the ~90 us a call took)."""
+    rows = np.empty((2, x.shape[0]))
+    rows[0] = x
+    rows[1] = y
+    rows -= rows.mean(axis=1)[:, None]
+    c = np.dot(rows, rows.T.conj())
+    c *= np.true_divide(1, x.shape[0] - 1)
+    sd = np.sqrt(np.diag(c))
+    c /= sd[:, None]
+    c /= sd[None, :]
+    np.clip(c, -1, 1, out=c)
+    return float(c[0, 1])
+
+
 def _geometric_vertical(motion: _Motion) -> tuple[int, float, str]:
     """Vertical axis from geometry: large steady extent, little travel; and its sign."""
     score = motion.spread_p10 - motion.travel
@@ -389,7 +413,7 @@ def _geometric_vertical(motion: _Motion) -> tuple[int, float, str]:
     ok = np.isfinite(h) & np.isfinite(amp)
     # Only stepping feet swing by decimetres (a standing body sways most at the top).
     if ok.sum() >= 4 and amp[ok].max() > 0.08 and np.ptp(h[ok]) > 0:
-        corr = float(np.corrcoef(amp[ok], h[ok])[0, 1])
+        corr = _correlation(amp[ok], h[ok])
         if abs(corr) >= 0.3:
             # The markers that swing most relative to the body are the feet: at the bottom.
             return axis, -np.sign(corr), (
@@ -501,6 +525,17 @@ def _progression_from_plates(capture: Capture, up_axis: int) -> tuple[
 def _belt_speed(motion: _Motion, feet: np.ndarray, up: np.ndarray,
                 forward: np.ndarray) -> float | None:
     """Backward speed of the feet while in stance (low and not rising), m/s."""
+    if motion.pos.dtype == np.float64 and motion.n_frames >= 3 and feet.size:
+        # compiled: the steps below (the same values) but the percentiles
+        f = np.asarray(feet, dtype=np.int64)
+        up_c, fwd_c = np.ascontiguousarray(up, dtype=float), np.ascontiguousarray(
+            forward, dtype=float)
+        h = K.feet_heights(motion.pos, f, up_c)
+        lo, hi = _nanpercentiles(h, (5, 95))
+        med, count = K.stance_speed(motion.pos, f, float(motion.dt), up_c, fwd_c, h,
+                                    np.ascontiguousarray(lo, dtype=float),
+                                    np.ascontiguousarray(hi, dtype=float))
+        return -float(med) if count >= 5 else None
     vel = motion.lab_velocity(feet)
     if vel.shape[0] == 0:
         return None

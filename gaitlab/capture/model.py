@@ -234,8 +234,12 @@ class LabFrame:
                 f"vertical axis {vertical_axis} and progression axis {progression_axis} "
                 "must be perpendicular"
             )
-        left = np.cross(up, fwd)
-        return cls(vertical_axis, progression_axis, np.vstack([fwd, left, up]), **kwargs)
+        # np.cross(up, fwd), its formula on the two unit vectors' floats (the same
+        # values, signed zeros included, without np.cross's ~40 us of argument handling)
+        u0, u1, u2 = (float(v) for v in up)
+        f0, f1, f2 = (float(v) for v in fwd)
+        left = [u1 * f2 - u2 * f1, u2 * f0 - u0 * f2, u0 * f1 - u1 * f0]
+        return cls(vertical_axis, progression_axis, np.array([fwd, left, up]), **kwargs)
 
     @property
     def up(self) -> np.ndarray:
