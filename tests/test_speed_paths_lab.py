@@ -296,3 +296,29 @@ def test_correlation_and_axes_equal_numpy():
                     want = np.vstack([fwd, np.cross(up, fwd), up])
                     got = LabFrame.from_axes(sa + a, sb + b).rotation
                     assert got.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_body_path_and_heights_equal_numpy(seed, quiet):
+    """The body's velocity and displacement (compiled) and the markers' median heights
+    along one axis against the numpy steps they replace, and against their source."""
+    rng = np.random.default_rng(400 + seed)
+    for trial in range(20):
+        n, k = int(rng.integers(2, 90)), int(rng.integers(1, 25))
+        pos = _walk(rng, n, k)
+        if trial % 4 == 0:
+            pos[:, : k // 2 + 1] = np.nan  # frames where no marker is seen
+        dt = 1 / 60
+        idx = np.sort(rng.choice(k, size=int(rng.integers(1, k + 1)), replace=False))
+        vel = np.diff(pos[:, idx, :], axis=0) / dt
+        for f in (K.marker_velocity, K.marker_velocity.py_func):
+            assert _same(f(pos, idx.astype(np.int64), dt), vel)
+        body_vel = np.nan_to_num(np.nanmedian(vel, axis=1))
+        body = np.vstack([np.zeros((1, 3)), np.cumsum(body_vel * dt, axis=0)])
+        for f in (K.body_path, K.body_path.py_func):
+            got_v, got_b = f(np.sort(vel, axis=1), dt)
+            assert _same(got_v, body_vel) and _same(got_b, body)
+        m = LF._Motion(pos, 60.0)
+        if m.use.any():
+            for axis in range(3):
+                assert _same(m.heights(axis), np.nanmedian(m.pos, axis=0)[:, axis])

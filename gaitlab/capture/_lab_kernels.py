@@ -17,7 +17,7 @@ from numba import njit
 
 __all__ = ["median_lanes", "percentile_columns", "group_mean", "marker_std_max", "median_middle",
            "nan_to_num", "column_nanmean", "finite_fraction", "median_group_offset",
-           "relative_path", "feet_heights", "stance_speed"]
+           "relative_path", "feet_heights", "stance_speed", "marker_velocity", "body_path"]
 
 _BIG = float(np.finfo(float).max)
 
@@ -465,3 +465,44 @@ def stance_speed(pos, feet, dt, up, forward, h, lo, hi):  # pragma: no cover - c
     if c % 2 == 1:
         return lo_v + 0.0, c
     return (lo_v + hi_v) / 2 + 0.0, c
+
+
+@njit(cache=True, error_model="numpy")
+def marker_velocity(pos, idx, dt):  # pragma: no cover - compiled
+    """``np.diff(pos[:, idx, :], axis=0) / dt`` of ``pos`` ``(n, m, 3)``: ``(n - 1,
+    len(idx), 3)``, each the difference of two samples divided by ``dt``."""
+    n = pos.shape[0] - 1
+    out = np.empty((max(n, 0), idx.size, 3))
+    for t in range(n):
+        for j in range(idx.size):
+            for i in range(3):
+                out[t, j, i] = (pos[t + 1, idx[j], i] - pos[t, idx[j], i]) / dt
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def body_path(s, dt):  # pragma: no cover - compiled
+    """The body's velocity and displacement from the markers' velocities ``(n, k, 3)``
+    sorted along the markers (``np.sort(vel, axis=1)``, NaN last): per frame and axis
+    the median (:func:`median_middle`), NaN made 0 and infinities the largest floats
+    (:func:`nan_to_num`), ``(n, 3)``; and ``np.vstack([zeros, np.cumsum(velocity * dt,
+    axis=0)])``, ``(n + 1, 3)``: the first sum its first term, each next one the one
+    before plus the next term, as numpy's cumulative sum."""
+    vel = median_middle(s)
+    n = vel.shape[0]
+    for t in range(n):
+        for i in range(3):
+            v = vel[t, i]
+            if np.isnan(v):
+                v = 0.0
+            elif v == np.inf:
+                v = _BIG
+            elif v == -np.inf:
+                v = -_BIG
+            vel[t, i] = v
+    body = np.zeros((n + 1, 3))
+    for t in range(n):
+        for i in range(3):
+            step = vel[t, i] * dt
+            body[t + 1, i] = step if t == 0 else body[t, i] + step
+    return vel, body

@@ -334,10 +334,11 @@ class _Motion:
             idx = np.flatnonzero(self.use)
             calm = idx[amp[idx] <= _median_of(amp[idx])] if idx.size >= 6 else idx
             self.calm = calm
-            vel = np.diff(pos[:, calm, :], axis=0) / self.dt
-            med = _nanmedian(vel, axis=1)
-            self.body_vel = K.nan_to_num(med.ravel()).reshape(med.shape)  # np.nan_to_num
-            self.body = np.vstack([np.zeros((1, 3)), np.cumsum(self.body_vel * self.dt, axis=0)])
+            # np.diff(pos[:, calm, :], axis=0) / dt, its median over the markers (sorted
+            # by numpy, the middle picked), np.nan_to_num, and the displacement
+            # np.vstack([zeros, np.cumsum(body_vel * dt, axis=0)]): compiled
+            vel = K.marker_velocity(pos, np.asarray(calm, dtype=np.int64), self.dt)
+            self.body_vel, self.body = K.body_path(np.sort(vel, axis=1), self.dt)
         else:
             self.body_vel = np.zeros((0, 3))
             self.body = np.zeros((self.n_frames, 3))
@@ -347,7 +348,16 @@ class _Motion:
         # (the body's path is finite: numpy's percentile, without its ~0.1 ms a call)
         hi, lo = _nanpercentiles(self.body, (98, 2))
         self.travel = hi - lo
-        self.heights = _nanmedian(pos, axis=0)  # (m, 3) per-marker medians
+        self._heights: dict[int, np.ndarray] = {}
+
+    def heights(self, axis: int) -> np.ndarray:
+        """Per-marker median coordinate along one original axis, ``(m,)``, m: the
+        column ``axis`` of ``np.nanmedian(pos, axis=0)``.  Made when first asked for:
+        the cues read one axis (the vertical candidate), not three."""
+        h = self._heights.get(axis)
+        if h is None:
+            h = self._heights[axis] = _nanmedian(self.pos[:, :, axis], axis=0)
+        return h
 
     def relative(self, idx: np.ndarray) -> np.ndarray:
         """Positions of markers ``idx`` relative to the body's displacement."""
@@ -408,7 +418,7 @@ def _geometric_vertical(motion: _Motion) -> tuple[int, float, str]:
     axis = int(np.argmax(score))
     idx = np.flatnonzero(motion.use)
     horiz = [a for a in range(3) if a != axis]
-    h = motion.heights[idx, axis]
+    h = motion.heights(axis)[idx]
     amp = np.linalg.norm(motion.swing[idx][:, horiz], axis=1)
     ok = np.isfinite(h) & np.isfinite(amp)
     # Only stepping feet swing by decimetres (a standing body sways most at the top).
@@ -435,7 +445,10 @@ def _feet(motion: _Motion, groups: dict[str, list[int]], up: np.ndarray) -> np.n
     if foot:
         return np.array(foot)
     idx = np.flatnonzero(motion.use)
-    h = motion.heights[idx] @ up
+    # (motion.heights along every axis) @ up: the one axis up is along, signed (the
+    # same values; a zero's sign aside, which neither the extremes nor the order see)
+    up_axis = int(np.argmax(np.abs(up)))
+    h = motion.heights(up_axis)[idx] * up[up_axis]
     ok = np.isfinite(h)
     if not ok.any():
         return idx
