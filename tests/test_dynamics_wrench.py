@@ -7,7 +7,7 @@ import pytest
 
 from gaitlab.capture.model import ForcePlate
 from gaitlab.dynamics._signal import resample
-from gaitlab.dynamics.lab_inverse_dynamics import resample_plate
+from gaitlab.dynamics.lab_inverse_dynamics import resample_plate, resample_plates
 from gaitlab.dynamics.wrench import GroundReaction, cop_from_wrench
 
 
@@ -70,3 +70,28 @@ def test_plate_resampled_to_the_kinematics():
     np.testing.assert_allclose(rp.cop[inside, 0], 0.1 + 0.2 * (tk[inside] - 0.3), atol=1e-3)
     assert rp.cop[inside, 1] == pytest.approx(0.05, abs=1e-4)
     assert np.isnan(rp.cop[~rp.loaded]).all()
+
+
+def test_plates_resampled_together_as_one_by_one(shared_data):
+    """The force sets of one GRF file resampled as one block of columns: every field of
+    every resampled plate the same, bit for bit, as when each is resampled alone."""
+    from dataclasses import fields
+
+    from gaitlab.io.mot_reader import read_grf_file
+
+    d = shared_data / "opensim-gait2354"
+    grf, xml = d / "subject01_walk1_grf.mot", d / "subject01_walk1_grf.xml"
+    if not grf.exists():
+        pytest.skip(f"{grf} not available")
+    plates = read_grf_file(grf, xml)
+    for tk, cutoff in ((0.4 + np.arange(73) / 60.0, None), (np.arange(-5, 400) / 150.0, 8.0)):
+        together = resample_plates(plates, tk, cutoff, 1 / np.diff(tk)[0])
+        alone = [resample_plate(p, tk, cutoff, 1 / np.diff(tk)[0]) for p in plates]
+        assert len(together) == len(plates) == 2
+        for a, b in zip(together, alone, strict=True):
+            for f in fields(a):
+                x, y = getattr(a, f.name), getattr(b, f.name)
+                if isinstance(x, np.ndarray):
+                    assert x.shape == y.shape and x.tobytes() == y.tobytes(), f.name
+                else:
+                    assert x == y or (x != x and y != y), f.name

@@ -55,6 +55,7 @@ __all__ = [
     "LabIDResult",
     "ResampledPlate",
     "resample_plate",
+    "resample_plates",
     "plates_to_feet",
     "plate_contacts",
     "residual_checks",
@@ -181,6 +182,41 @@ def resample_plate(
     plate: ForcePlate, times: np.ndarray, cutoff_hz: float | None, kinematics_rate_hz: float
 ) -> ResampledPlate:
     """One plate's wrench, anti-alias filtered and resampled at ``times`` (see module)."""
+    both_in, point = _wrench_in(plate)
+    both = resample(both_in, plate.rate_hz, plate.start_time_s, times,
+                    _cutoff(cutoff_hz, kinematics_rate_hz))
+    return _resampled(plate, both, point)
+
+
+def resample_plates(
+    plates: Sequence[ForcePlate], times: np.ndarray, cutoff_hz: float | None,
+    kinematics_rate_hz: float,
+) -> tuple[ResampledPlate, ...]:
+    """:func:`resample_plate` of each plate, the same values.  Plates sampled alike (the
+    force sets of one GRF file, the plates of one C3D file: one rate, start and length)
+    are filtered and resampled as one block of columns: each column's filter and
+    interpolation are its own, and the compiled filter runs a dozen columns side by
+    side in about the time of six (~0.14 ms of the ~0.36 ms two plates took)."""
+    plates = tuple(plates)
+    if len(plates) < 2 or len({(p.rate_hz, p.start_time_s, np.shape(p.force)[0])
+                               for p in plates}) != 1:
+        return tuple(resample_plate(p, times, cutoff_hz, kinematics_rate_hz) for p in plates)
+    ins = [_wrench_in(p) for p in plates]
+    block = resample(np.concatenate([w for w, _ in ins], axis=1), plates[0].rate_hz,
+                     plates[0].start_time_s, times, _cutoff(cutoff_hz, kinematics_rate_hz))
+    return tuple(_resampled(p, block[:, 6 * i:6 * i + 6], point)
+                 for i, (p, (_, point)) in enumerate(zip(plates, ins, strict=True)))
+
+
+def _cutoff(cutoff_hz: float | None, kinematics_rate_hz: float) -> float:
+    """The anti-alias cutoff, Hz: ``cutoff_hz``, at most 0.4 of the kinematics' rate."""
+    nyquist_cut = 0.4 * kinematics_rate_hz
+    return nyquist_cut if cutoff_hz is None else min(cutoff_hz, nyquist_cut)
+
+
+def _wrench_in(plate: ForcePlate) -> tuple[np.ndarray, np.ndarray]:
+    """A plate's wrench at its own samples ``(n, 6)`` (force N, moment about the plate's
+    point N·m; zero where it is not loaded) and that point, m."""
     f = np.asarray(plate.force, float)
     cop = np.asarray(plate.cop, float)
     free = np.asarray(plate.free_moment, float)
@@ -189,9 +225,12 @@ def resample_plate(
         both_in, _ = _plate_wrench(f, cop, free, point, float(plate.threshold_n))
     else:
         both_in, _ = _plate_wrench_numpy(f, cop, free, point, plate.threshold_n)
-    nyquist_cut = 0.4 * kinematics_rate_hz
-    fc = nyquist_cut if cutoff_hz is None else min(cutoff_hz, nyquist_cut)
-    both = resample(both_in, plate.rate_hz, plate.start_time_s, times, fc)
+    return both_in, point
+
+
+def _resampled(plate: ForcePlate, both: np.ndarray, point: np.ndarray) -> ResampledPlate:
+    """The resampled plate from its wrench resampled at the kinematics' frames ``(k, 6)``
+    (a view is fine: everything kept is a new array)."""
     fr, mr = both[:, :3], both[:, 3:]
     with np.errstate(invalid="ignore"):
         on = np.isfinite(fr[:, 2]) & (fr[:, 2] > plate.threshold_n)
@@ -305,7 +344,7 @@ def plates_to_feet(
         raise ParameterError("plates", "none", "at least one force plate or GRF force set")
     times = body.time
     notes: list[str] = []
-    res = tuple(resample_plate(p, times, cutoff_hz, body.rate_hz) for p in plates)
+    res = resample_plates(plates, times, cutoff_hz, body.rate_hz)
     n = body.n_frames
     force = {s: np.zeros((n, 3)) for s in SIDES}
     moment = {s: np.zeros((n, 3)) for s in SIDES}  # about the lab origin
