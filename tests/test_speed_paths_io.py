@@ -118,3 +118,21 @@ def test_clean_labels_unique_and_repeated():
     assert labels == ("A", "B", "POINT3", "A#2", "POINT3#2", "A#3")
     assert len(warns) == 2 and "'A' appears 3 times" in warns[0]
     assert clean_labels([]) == ((), [])
+
+
+def test_marker_block_equals_numpy():
+    """The TRC reader's markers from its table (compiled) against the numpy steps it
+    replaces, and against its own source: scaled, a sample with a gap blanked whole."""
+    rng = np.random.default_rng(11)
+    for trial in range(30):
+        n, m = int(rng.integers(0, 40)), int(rng.integers(1, 12))
+        data = rng.normal(size=(n, 2 + 3 * m)) * 1000
+        data[rng.random(data.shape) < 0.1] = np.nan
+        if trial % 3 == 0:
+            data[rng.random(data.shape) < 0.05] = np.inf
+        data[rng.random(data.shape) < 0.05] = -0.0
+        scale = (1e-3, 1e-2, 1.0)[trial % 3]
+        want = data[:, 2:].reshape(n, m, 3) * scale
+        want[~np.all(np.isfinite(want), axis=2)] = np.nan
+        for f in (D.marker_block, D.marker_block.py_func):
+            assert _same(f(data, 2, m, scale), want)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["parse_decimal_table", "parse_tabbed_with_blanks"]
+__all__ = ["parse_decimal_table", "parse_tabbed_with_blanks", "marker_block"]
 
 # 10**k, exact in binary for k <= 22.
 _POW10 = np.array([10.0 ** k for k in range(23)])
@@ -250,3 +250,28 @@ def _scan_tabbed(raw, n_cols, pow10, out):  # pragma: no cover - compiled
             row += 1
         i = nxt
     return row
+
+
+@njit(cache=True, error_model="numpy")
+def marker_block(data, first, n_markers, scale):  # pragma: no cover - compiled
+    """``p = data[:, first:].reshape(n, n_markers, 3) * scale`` with every sample that
+    has a non-finite coordinate made NaN as a whole (``p[~np.all(np.isfinite(p),
+    axis=2)] = nan``): the same products, in one pass (numpy's reduction along an axis
+    of three and the masked assignment took ~0.1 ms for 73 frames of 41 markers)."""
+    n = data.shape[0]
+    out = np.empty((n, n_markers, 3))
+    for t in range(n):
+        for j in range(n_markers):
+            c = first + 3 * j
+            a = data[t, c] * scale
+            b = data[t, c + 1] * scale
+            d = data[t, c + 2] * scale
+            if np.isfinite(a) and np.isfinite(b) and np.isfinite(d):
+                out[t, j, 0] = a
+                out[t, j, 1] = b
+                out[t, j, 2] = d
+            else:
+                out[t, j, 0] = np.nan
+                out[t, j, 1] = np.nan
+                out[t, j, 2] = np.nan
+    return out

@@ -26,7 +26,7 @@ import numpy as np
 
 from gaitlab.capture.model import Capture, CaptureMetadata, Markers
 from gaitlab.errors import CaptureReadError
-from gaitlab.io._decimals import parse_decimal_table, parse_tabbed_with_blanks
+from gaitlab.io._decimals import marker_block, parse_decimal_table, parse_tabbed_with_blanks
 from gaitlab.io.labels import clean_labels
 
 __all__ = ["read_trc", "read_text", "LENGTH_UNITS"]
@@ -268,9 +268,11 @@ def read_trc(path: str | Path) -> Capture:
             "found" + (" (truncated file?)" if data.shape[0] < n_frames else "")
         )
 
-    positions = data[:, 2:].reshape(n_frames, n_markers, 3) * scale
     # A marker sample is missing as a whole: one empty coordinate blanks all three.
-    positions[~np.all(np.isfinite(positions), axis=2)] = np.nan
+    # (compiled: data[:, 2:].reshape(n_frames, n_markers, 3) * scale, then
+    # positions[~np.all(np.isfinite(positions), axis=2)] = np.nan; the same values)
+    positions = marker_block(np.ascontiguousarray(data, dtype=float), 2, n_markers,
+                             float(scale))
 
     warnings: list[str] = []
     labels, label_warnings = clean_labels(raw_names)
