@@ -136,3 +136,42 @@ def test_marker_block_equals_numpy():
         want[~np.all(np.isfinite(want), axis=2)] = np.nan
         for f in (D.marker_block, D.marker_block.py_func):
             assert _same(f(data, 2, m, scale), want)
+
+
+def _time_steps_numpy(time):
+    if not np.all(np.isfinite(time)):
+        return 1, 0, None
+    steps = np.diff(time)
+    if np.any(steps <= 0):
+        return 2, int(np.flatnonzero(steps <= 0)[0]), None
+    dt = (time[-1] - time[0]) / (time.size - 1)
+    return (3 if np.max(np.abs(steps - dt)) > 0.5 * dt else 0), 0, dt
+
+
+def test_time_column_checks_equal_numpy():
+    """The GRF reader's time-column checks (compiled) against the numpy steps they
+    replace and against their own source: rounded, jittered, stalling, reversed,
+    uneven and non-finite columns."""
+    import gaitlab.io.mot_reader as M
+
+    rng = np.random.default_rng(12)
+    seen = set()
+    for trial in range(60):
+        n = int(rng.integers(2, 400))
+        t = np.round(rng.uniform(-1, 1) + np.arange(n) / rng.choice([100.0, 600.0, 1000.0]),
+                     int(rng.integers(3, 8)))
+        kind = trial % 5
+        if kind == 1:
+            t[int(rng.integers(0, n))] = rng.choice([np.nan, np.inf])
+        elif kind == 2 and n > 2:
+            t[int(rng.integers(1, n))] = t[0] - 1.0
+        elif kind == 3 and n > 3:
+            t[n // 2:] += 5 * (t[1] - t[0])
+        want = _time_steps_numpy(t)
+        for f in (M._time_steps, M._time_steps.py_func):
+            got = f(t)
+            assert got[:2] == want[:2]
+            if want[2] is not None:
+                assert got[2] == want[2]
+        seen.add(want[0])
+    assert seen == {0, 1, 2, 3}

@@ -347,14 +347,14 @@ def _sample_rate(path: str | Path, time: np.ndarray) -> float:
     """Uniform sample rate from a time column, Hz (times may be rounded, e.g. 0.0017)."""
     if time.size < 2:
         raise CaptureReadError(path, "fewer than 2 samples: no sample rate")
-    if not np.all(np.isfinite(time)):
+    # compiled: np.isfinite(time).all(), steps = np.diff(time), the first step <= 0,
+    # dt = (time[-1] - time[0]) / (n - 1) and np.max(np.abs(steps - dt)) > 0.5 dt
+    problem, i, dt = _time_steps(np.ascontiguousarray(time, dtype=float))
+    if problem == 1:
         raise CaptureReadError(path, "the time column holds non-numbers")
-    steps = np.diff(time)
-    if np.any(steps <= 0):
-        i = int(np.flatnonzero(steps <= 0)[0])
+    if problem == 2:
         raise CaptureReadError(path, f"time does not increase at sample {i + 2} (t={time[i + 1]})")
-    dt = (time[-1] - time[0]) / (time.size - 1)
-    if np.max(np.abs(steps - dt)) > 0.5 * dt:
+    if problem == 3:
         raise CaptureReadError(path, "the time column is not uniformly sampled")
     rate = 1.0 / dt
     snapped = round(rate)
@@ -436,6 +436,26 @@ def read_grf_file(
         ))
     return tuple(plates)
 
+
+
+@njit(cache=True, error_model="numpy")
+def _time_steps(time):  # pragma: no cover - compiled
+    """``_sample_rate``'s checks of a time column ``(n,)``, n >= 2: (0, 0, dt) when it is
+    uniform, dt = ``(time[-1] - time[0]) / (n - 1)``, s; (1, 0, nan) when a time is not
+    finite; (2, i, nan) when step i (``time[i + 1] - time[i]``) is not positive, the
+    first such; (3, 0, dt) when a step is further than dt / 2 from dt."""
+    n = time.size
+    for t in range(n):
+        if not np.isfinite(time[t]):
+            return 1, 0, np.nan
+    for t in range(n - 1):
+        if time[t + 1] - time[t] <= 0:
+            return 2, t, np.nan
+    dt = (time[n - 1] - time[0]) / (n - 1)
+    for t in range(n - 1):
+        if np.abs((time[t + 1] - time[t]) - dt) > 0.5 * dt:
+            return 3, 0, dt
+    return 0, 0, dt
 
 
 @njit(cache=True, error_model="numpy")
