@@ -175,3 +175,25 @@ def test_time_column_checks_equal_numpy():
                 assert got[2] == want[2]
         seen.add(want[0])
     assert seen == {0, 1, 2, 3}
+
+
+def test_grf_columns_equal_numpy():
+    """The GRF reader's gather of a force set's columns (compiled) against numpy's
+    ``data[:, idx] * scale`` and ``.copy()``, and against its own source."""
+    import gaitlab.io.mot_reader as M
+
+    rng = np.random.default_rng(13)
+    data = rng.normal(size=(50, 19)) * 100
+    data[rng.random(data.shape) < 0.1] = np.nan
+    data[rng.random(data.shape) < 0.05] = -0.0
+    for idx in ([1, 2, 3], [13, 14, 15], [18, 0, 7]):
+        ii = np.asarray(idx, dtype=np.int64)
+        want = data[:, idx].copy()
+        for f in (M._columns, M._columns.py_func):
+            got = f(data, ii)
+            assert _same(got, want) and got.strides == want.strides
+        for scale in (1.0, 1e-3, 1e-2):
+            want = data[:, idx] * scale
+            for f in (M._scaled_columns, M._scaled_columns.py_func):
+                got = f(data, ii, scale)  # the same values, and the same layout
+                assert _same(got, want) and got.strides == want.strides

@@ -418,9 +418,12 @@ def read_grf_file(
                 blame, f"force {spec.name!r}: no columns {spec.torque_id}x/y/z in "
                 f"{Path(path).name}"
             )
-        force = data[:, f_idx].copy()
-        cop = data[:, p_idx] * scale
-        torque = data[:, t_idx] * scale if t_idx is not None else np.zeros_like(force)
+        # compiled: data[:, f_idx].copy(), data[:, p_idx] * scale, data[:, t_idx] * scale
+        # (numpy's gather of three strided columns cost ~20 us an array)
+        force = _columns(data, np.asarray(f_idx, dtype=np.int64))
+        cop = _scaled_columns(data, np.asarray(p_idx, dtype=np.int64), float(scale))
+        torque = (_scaled_columns(data, np.asarray(t_idx, dtype=np.int64), float(scale))
+                  if t_idx is not None else np.zeros_like(force))
         # compiled: cop[~(np.linalg.norm(force, axis=1) >= threshold_n)] = nan, and
         # np.nanmax(np.abs(cop)) over the loaded rows (NaN when none is finite)
         far = _unload_cop(force, cop, float(threshold_n))
@@ -436,6 +439,31 @@ def read_grf_file(
         ))
     return tuple(plates)
 
+
+
+@njit(cache=True, error_model="numpy")
+def _columns(data, idx):  # pragma: no cover - compiled
+    """``data[:, idx].copy()`` of a 2-D float table: a new C-ordered ``(n, len(idx))``
+    array."""
+    n = data.shape[0]
+    out = np.empty((n, idx.size))
+    for t in range(n):
+        for i in range(idx.size):
+            out[t, i] = data[t, idx[i]]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _scaled_columns(data, idx, scale):  # pragma: no cover - compiled
+    """``data[:, idx] * scale`` of a 2-D float table: the same products, laid out as
+    numpy lays out that product (column after column: Fortran order, which later
+    reductions over the samples see), ``(n, len(idx))``."""
+    n = data.shape[0]
+    out = np.empty((idx.size, n))
+    for i in range(idx.size):
+        for t in range(n):
+            out[i, t] = data[t, idx[i]] * scale
+    return out.T
 
 
 @njit(cache=True, error_model="numpy")
