@@ -318,6 +318,11 @@ def test_body_path_and_heights_equal_numpy(seed, quiet):
         for f in (K.body_path, K.body_path.py_func):
             got_v, got_b = f(np.sort(vel, axis=1), dt)
             assert _same(got_v, body_vel) and _same(got_b, body)
+        body_vel = rng.normal(size=(max(n - 1, 0), 3))
+        for axis in range(3):
+            want = (vel - body_vel[:, None, :])[..., axis]
+            for f in (K.relative_velocity_along, K.relative_velocity_along.py_func):
+                assert _same(f(pos, idx.astype(np.int64), dt, body_vel, axis), want)
         m = LF._Motion(pos, 60.0)
         if m.use.any():
             for axis in range(3):

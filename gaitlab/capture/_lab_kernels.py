@@ -17,7 +17,8 @@ from numba import njit
 
 __all__ = ["median_lanes", "percentile_columns", "group_mean", "marker_std_max", "median_middle",
            "nan_to_num", "column_nanmean", "finite_fraction", "median_group_offset",
-           "relative_path", "feet_heights", "stance_speed", "marker_velocity", "body_path"]
+           "relative_path", "feet_heights", "stance_speed", "marker_velocity", "body_path",
+           "relative_velocity_along"]
 
 _BIG = float(np.finfo(float).max)
 
@@ -506,3 +507,17 @@ def body_path(s, dt):  # pragma: no cover - compiled
             step = vel[t, i] * dt
             body[t + 1, i] = step if t == 0 else body[t, i] + step
     return vel, body
+
+
+@njit(cache=True, error_model="numpy")
+def relative_velocity_along(pos, idx, dt, body_vel, axis):  # pragma: no cover - compiled
+    """``(np.diff(pos[:, idx, :], axis=0) / dt - body_vel[:, None, :])[..., axis]``: the
+    velocity of markers ``idx`` relative to the body's along one axis, m/s, ``(n - 1,
+    len(idx))``; each value the same difference, quotient and difference."""
+    n = pos.shape[0] - 1
+    out = np.empty((max(n, 0), idx.size))
+    for t in range(n):
+        for j in range(idx.size):
+            out[t, j] = (pos[t + 1, idx[j], axis] - pos[t, idx[j], axis]) / dt \
+                - body_vel[t, axis]
+    return out

@@ -564,7 +564,12 @@ def _treadmill_direction(motion: _Motion, feet: np.ndarray, axis: int,
                          facing: np.ndarray | None, facing_text: str,
                          notes: list[str]) -> float:
     """Sign of the walking direction along ``axis`` for a body that stays put."""
-    rel_v = motion.relative_velocity(feet)[..., axis]
+    if motion.n_frames >= 2:
+        # compiled: motion.relative_velocity(feet)[..., axis], that axis alone
+        rel_v = K.relative_velocity_along(motion.pos, np.asarray(feet, dtype=np.int64),
+                                          float(motion.dt), motion.body_vel, int(axis))
+    else:
+        rel_v = motion.relative_velocity(feet)[..., axis]
     med_v = _median_of(rel_v) if rel_v.size else np.nan  # np.nanmedian(rel_v)
     # A stance foot drifts back slowly for ~60 % of the cycle, a swing foot flies forward:
     # the median foot velocity relative to the body points backwards.
