@@ -276,7 +276,7 @@ def test_path_and_belt_kernels_equal_numpy(seed, quiet):
     assert believed >= 10  # the stance cue was met, not only refused
 
 
-def test_correlation_and_axes_equal_numpy():
+def test_correlation_and_axes_equal_numpy(quiet):
     """The geometric cue's correlation and the lab frame's left axis against
     ``np.corrcoef`` and ``np.cross``."""
     rng = np.random.default_rng(7)
@@ -284,7 +284,9 @@ def test_correlation_and_axes_equal_numpy():
         x, y = rng.normal(size=n), rng.normal(size=n) * rng.uniform(0.01, 10)
         if n % 7 == 0:
             y = 2 * x + 1
-        assert LF._correlation(x, y) == float(np.corrcoef(x, y)[0, 1])
+        if n % 11 == 0:
+            y = np.full(n, 0.3)  # no deviation: numpy's NaN
+        assert _same(np.float64(LF._correlation(x, y)), np.corrcoef(x, y)[0, 1])
     for a in "XYZ":
         for b in "XYZ".replace(a, ""):
             for sa in "+-":

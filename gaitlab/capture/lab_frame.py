@@ -31,6 +31,7 @@ blindly (:func:`resolve_lab_frame`, :func:`with_lab_frame`).
 from __future__ import annotations
 
 import functools
+import math
 import re
 import warnings
 from dataclasses import replace
@@ -404,12 +405,20 @@ def _correlation(x: np.ndarray, y: np.ndarray) -> float:
     rows[1] = y
     rows -= rows.mean(axis=1)[:, None]
     c = np.dot(rows, rows.T.conj())
-    c *= np.true_divide(1, x.shape[0] - 1)
-    sd = np.sqrt(np.diag(c))
-    c /= sd[:, None]
-    c /= sd[None, :]
-    np.clip(c, -1, 1, out=c)
-    return float(c[0, 1])
+    inv = float(np.true_divide(1, x.shape[0] - 1))
+    # the three entries the result takes, scaled, divided and clipped as floats (the
+    # same IEEE operations); a zero deviation takes numpy's path (its inf and NaN)
+    c00, c01, c11 = float(c[0, 0]) * inv, float(c[0, 1]) * inv, float(c[1, 1]) * inv
+    sd0, sd1 = math.sqrt(c00), math.sqrt(c11)
+    if sd0 == 0.0 or sd1 == 0.0:
+        c *= inv
+        sd = np.sqrt(np.diag(c))
+        c /= sd[:, None]
+        c /= sd[None, :]
+        np.clip(c, -1, 1, out=c)
+        return float(c[0, 1])
+    r = c01 / sd0 / sd1
+    return min(max(r, -1.0), 1.0)  # np.clip: NaN stays NaN, -0.0 stays -0.0
 
 
 def _geometric_vertical(motion: _Motion) -> tuple[int, float, str]:
