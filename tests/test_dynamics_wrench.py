@@ -95,3 +95,22 @@ def test_plates_resampled_together_as_one_by_one(shared_data):
                     assert x.shape == y.shape and x.tobytes() == y.tobytes(), f.name
                 else:
                     assert x == y or (x != x and y != y), f.name
+
+
+def test_loaded_wrench_equals_numpy():
+    """The resampled plate's loaded force and moment (compiled) against the numpy steps
+    they replace, and against their own source: NaN, infinities and light loads."""
+    import importlib
+
+    lid = importlib.import_module("gaitlab.dynamics.lab_inverse_dynamics")
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        both = rng.normal(size=(int(rng.integers(0, 60)), 6)) * 300
+        both[rng.random(both.shape) < 0.1] = np.nan
+        both[rng.random(both.shape) < 0.03] = -np.inf
+        both[rng.random(both.shape) < 0.05] = -0.0
+        want = lid._loaded_wrench_numpy(both, 20.0)
+        for f in (lid._loaded_wrench, lid._loaded_wrench.py_func):
+            got = f(both, 20.0)
+            for g, w in zip(got, want, strict=True):
+                assert g.shape == w.shape and g.tobytes() == w.tobytes()

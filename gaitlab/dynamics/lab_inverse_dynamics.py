@@ -231,11 +231,11 @@ def _wrench_in(plate: ForcePlate) -> tuple[np.ndarray, np.ndarray]:
 def _resampled(plate: ForcePlate, both: np.ndarray, point: np.ndarray) -> ResampledPlate:
     """The resampled plate from its wrench resampled at the kinematics' frames ``(k, 6)``
     (a view is fine: everything kept is a new array)."""
-    fr, mr = both[:, :3], both[:, 3:]
-    with np.errstate(invalid="ignore"):
-        on = np.isfinite(fr[:, 2]) & (fr[:, 2] > plate.threshold_n)
-    fr = np.where(on[:, None], fr, np.where(np.isfinite(fr), 0.0, np.nan))
-    mr = np.where(on[:, None], mr, np.where(np.isfinite(mr), 0.0, np.nan))
+    if both.ndim == 2 and both.shape[1] == 6 and both.dtype == np.float64:
+        # compiled: the numpy steps below, the same values
+        fr, mr, on = _loaded_wrench(both, float(plate.threshold_n))
+    else:
+        fr, mr, on = _loaded_wrench_numpy(both, plate.threshold_n)
     z = _surface_z(plate)
     gr = GroundReaction.from_wrench("", "", nan_to_num(fr), nan_to_num(mr), point, z,
                                     min_force_n=plate.threshold_n)
@@ -243,6 +243,38 @@ def _resampled(plate: ForcePlate, both: np.ndarray, point: np.ndarray) -> Resamp
     points = np.empty(fr.shape)
     points[...] = point  # np.broadcast_to(point, fr.shape).copy()
     return ResampledPlate(plate.name, plate.foot, fr, mr, points, on, z, cop_k)
+
+
+def _loaded_wrench_numpy(both, threshold_n):
+    """The resampled force and moment ``(k, 3)`` each where the plate is loaded (its
+    vertical force finite and above the threshold), elsewhere 0 (NaN where unknown),
+    and that mask (what :func:`_loaded_wrench` compiles)."""
+    fr, mr = both[:, :3], both[:, 3:]
+    with np.errstate(invalid="ignore"):
+        on = np.isfinite(fr[:, 2]) & (fr[:, 2] > threshold_n)
+    fr = np.where(on[:, None], fr, np.where(np.isfinite(fr), 0.0, np.nan))
+    mr = np.where(on[:, None], mr, np.where(np.isfinite(mr), 0.0, np.nan))
+    return fr, mr, on
+
+
+@njit(cache=True, error_model="numpy")
+def _loaded_wrench(both, threshold):  # pragma: no cover - compiled
+    """:func:`_loaded_wrench_numpy` sample by sample: the same values (NaN there is
+    numpy's ``np.nan``), new C-ordered arrays."""
+    k = both.shape[0]
+    fr = np.empty((k, 3))
+    mr = np.empty((k, 3))
+    on = np.empty(k, dtype=np.bool_)
+    for t in range(k):
+        fz = both[t, 2]
+        o = np.isfinite(fz) and fz > threshold
+        on[t] = o
+        for i in range(3):
+            a = both[t, i]
+            b = both[t, 3 + i]
+            fr[t, i] = a if o else (0.0 if np.isfinite(a) else np.nan)
+            mr[t, i] = b if o else (0.0 if np.isfinite(b) else np.nan)
+    return fr, mr, on
 
 
 def _plate_wrench_numpy(f, cop, free, point, threshold_n):
