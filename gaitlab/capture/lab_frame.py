@@ -31,6 +31,7 @@ blindly (:func:`resolve_lab_frame`, :func:`with_lab_frame`).
 from __future__ import annotations
 
 import functools
+import math
 import re
 import warnings
 from dataclasses import replace
@@ -334,10 +335,11 @@ class _Motion:
             idx = np.flatnonzero(self.use)
             calm = idx[amp[idx] <= _median_of(amp[idx])] if idx.size >= 6 else idx
             self.calm = calm
-            vel = np.diff(pos[:, calm, :], axis=0) / self.dt
-            med = _nanmedian(vel, axis=1)
-            self.body_vel = K.nan_to_num(med.ravel()).reshape(med.shape)  # np.nan_to_num
-            self.body = np.vstack([np.zeros((1, 3)), np.cumsum(self.body_vel * self.dt, axis=0)])
+            # np.diff(pos[:, calm, :], axis=0) / dt, its median over the markers (sorted
+            # by numpy, the middle picked), np.nan_to_num, and the displacement
+            # np.vstack([zeros, np.cumsum(body_vel * dt, axis=0)]): compiled
+            vel = K.marker_velocity(pos, np.asarray(calm, dtype=np.int64), self.dt)
+            self.body_vel, self.body = K.body_path(np.sort(vel, axis=1), self.dt)
         else:
             self.body_vel = np.zeros((0, 3))
             self.body = np.zeros((self.n_frames, 3))
@@ -347,7 +349,16 @@ class _Motion:
         # (the body's path is finite: numpy's percentile, without its ~0.1 ms a call)
         hi, lo = _nanpercentiles(self.body, (98, 2))
         self.travel = hi - lo
-        self.heights = _nanmedian(pos, axis=0)  # (m, 3) per-marker medians
+        self._heights: dict[int, np.ndarray] = {}
+
+    def heights(self, axis: int) -> np.ndarray:
+        """Per-marker median coordinate along one original axis, ``(m,)``, m: the
+        column ``axis`` of ``np.nanmedian(pos, axis=0)``.  Made when first asked for:
+        the cues read one axis (the vertical candidate), not three."""
+        h = self._heights.get(axis)
+        if h is None:
+            h = self._heights[axis] = _nanmedian(self.pos[:, :, axis], axis=0)
+        return h
 
     def relative(self, idx: np.ndarray) -> np.ndarray:
         """Positions of markers ``idx`` relative to the body's displacement."""
@@ -357,6 +368,11 @@ class _Motion:
         """Median over markers ``idx`` of their horizontal path relative to the body, m,
         sampled at ~10 Hz (so that marker jitter adds nothing) and scaled up for gaps."""
         k = max(1, int(round(0.1 / self.dt)))
+        if len(horiz) == 2 and self.pos.dtype == np.float64:
+            # compiled: the steps below and their median in one pass (the same values)
+            path = K.relative_path(self.pos, np.asarray(idx, dtype=np.int64), self.body, k,
+                                   int(horiz[0]), int(horiz[1]))
+            return 0.0 if path == -1.0 else float(path)
         rel = self.relative(idx)[::k][..., horiz]
         if rel.shape[0] < 2:
             return 0.0
@@ -378,18 +394,45 @@ class _Motion:
         return np.diff(self.pos[:, idx, :], axis=0) / self.dt
 
 
+def _correlation(x: np.ndarray, y: np.ndarray) -> float:
+    """``np.corrcoef(x, y)[0, 1]`` of two 1-D float arrays of the same length (n >= 2),
+    the same value: numpy's own steps (``np.cov``: the rows centred on their means, their
+    products by ``np.dot``, divided by n - 1; then each divided by the two standard
+    deviations and clipped to [-1, 1]) without ``cov``'s and ``average``'s argument
+    handling (~70 us of the ~90 us a call took)."""
+    rows = np.empty((2, x.shape[0]))
+    rows[0] = x
+    rows[1] = y
+    rows -= rows.mean(axis=1)[:, None]
+    c = np.dot(rows, rows.T.conj())
+    inv = float(np.true_divide(1, x.shape[0] - 1))
+    # the three entries the result takes, scaled, divided and clipped as floats (the
+    # same IEEE operations); a zero deviation takes numpy's path (its inf and NaN)
+    c00, c01, c11 = float(c[0, 0]) * inv, float(c[0, 1]) * inv, float(c[1, 1]) * inv
+    sd0, sd1 = math.sqrt(c00), math.sqrt(c11)
+    if sd0 == 0.0 or sd1 == 0.0:
+        c *= inv
+        sd = np.sqrt(np.diag(c))
+        c /= sd[:, None]
+        c /= sd[None, :]
+        np.clip(c, -1, 1, out=c)
+        return float(c[0, 1])
+    r = c01 / sd0 / sd1
+    return min(max(r, -1.0), 1.0)  # np.clip: NaN stays NaN, -0.0 stays -0.0
+
+
 def _geometric_vertical(motion: _Motion) -> tuple[int, float, str]:
     """Vertical axis from geometry: large steady extent, little travel; and its sign."""
     score = motion.spread_p10 - motion.travel
     axis = int(np.argmax(score))
     idx = np.flatnonzero(motion.use)
     horiz = [a for a in range(3) if a != axis]
-    h = motion.heights[idx, axis]
+    h = motion.heights(axis)[idx]
     amp = np.linalg.norm(motion.swing[idx][:, horiz], axis=1)
     ok = np.isfinite(h) & np.isfinite(amp)
     # Only stepping feet swing by decimetres (a standing body sways most at the top).
     if ok.sum() >= 4 and amp[ok].max() > 0.08 and np.ptp(h[ok]) > 0:
-        corr = float(np.corrcoef(amp[ok], h[ok])[0, 1])
+        corr = _correlation(amp[ok], h[ok])
         if abs(corr) >= 0.3:
             # The markers that swing most relative to the body are the feet: at the bottom.
             return axis, -np.sign(corr), (
@@ -411,7 +454,10 @@ def _feet(motion: _Motion, groups: dict[str, list[int]], up: np.ndarray) -> np.n
     if foot:
         return np.array(foot)
     idx = np.flatnonzero(motion.use)
-    h = motion.heights[idx] @ up
+    # (motion.heights along every axis) @ up: the one axis up is along, signed (the
+    # same values; a zero's sign aside, which neither the extremes nor the order see)
+    up_axis = int(np.argmax(np.abs(up)))
+    h = motion.heights(up_axis)[idx] * up[up_axis]
     ok = np.isfinite(h)
     if not ok.any():
         return idx
@@ -501,6 +547,17 @@ def _progression_from_plates(capture: Capture, up_axis: int) -> tuple[
 def _belt_speed(motion: _Motion, feet: np.ndarray, up: np.ndarray,
                 forward: np.ndarray) -> float | None:
     """Backward speed of the feet while in stance (low and not rising), m/s."""
+    if motion.pos.dtype == np.float64 and motion.n_frames >= 3 and feet.size:
+        # compiled: the steps below (the same values) but the percentiles
+        f = np.asarray(feet, dtype=np.int64)
+        up_c, fwd_c = np.ascontiguousarray(up, dtype=float), np.ascontiguousarray(
+            forward, dtype=float)
+        h = K.feet_heights(motion.pos, f, up_c)
+        lo, hi = _nanpercentiles(h, (5, 95))
+        med, count = K.stance_speed(motion.pos, f, float(motion.dt), up_c, fwd_c, h,
+                                    np.ascontiguousarray(lo, dtype=float),
+                                    np.ascontiguousarray(hi, dtype=float))
+        return -float(med) if count >= 5 else None
     vel = motion.lab_velocity(feet)
     if vel.shape[0] == 0:
         return None
@@ -516,7 +573,12 @@ def _treadmill_direction(motion: _Motion, feet: np.ndarray, axis: int,
                          facing: np.ndarray | None, facing_text: str,
                          notes: list[str]) -> float:
     """Sign of the walking direction along ``axis`` for a body that stays put."""
-    rel_v = motion.relative_velocity(feet)[..., axis]
+    if motion.n_frames >= 2:
+        # compiled: motion.relative_velocity(feet)[..., axis], that axis alone
+        rel_v = K.relative_velocity_along(motion.pos, np.asarray(feet, dtype=np.int64),
+                                          float(motion.dt), motion.body_vel, int(axis))
+    else:
+        rel_v = motion.relative_velocity(feet)[..., axis]
     med_v = _median_of(rel_v) if rel_v.size else np.nan  # np.nanmedian(rel_v)
     # A stance foot drifts back slowly for ~60 % of the cycle, a swing foot flies forward:
     # the median foot velocity relative to the body points backwards.

@@ -55,6 +55,7 @@ __all__ = [
     "LabIDResult",
     "ResampledPlate",
     "resample_plate",
+    "resample_plates",
     "plates_to_feet",
     "plate_contacts",
     "residual_checks",
@@ -181,6 +182,41 @@ def resample_plate(
     plate: ForcePlate, times: np.ndarray, cutoff_hz: float | None, kinematics_rate_hz: float
 ) -> ResampledPlate:
     """One plate's wrench, anti-alias filtered and resampled at ``times`` (see module)."""
+    both_in, point = _wrench_in(plate)
+    both = resample(both_in, plate.rate_hz, plate.start_time_s, times,
+                    _cutoff(cutoff_hz, kinematics_rate_hz))
+    return _resampled(plate, both, point)
+
+
+def resample_plates(
+    plates: Sequence[ForcePlate], times: np.ndarray, cutoff_hz: float | None,
+    kinematics_rate_hz: float,
+) -> tuple[ResampledPlate, ...]:
+    """:func:`resample_plate` of each plate, the same values.  Plates sampled alike (the
+    force sets of one GRF file, the plates of one C3D file: one rate, start and length)
+    are filtered and resampled as one block of columns: each column's filter and
+    interpolation are its own, and the compiled filter runs a dozen columns side by
+    side in about the time of six (~0.14 ms of the ~0.36 ms two plates took)."""
+    plates = tuple(plates)
+    if len(plates) < 2 or len({(p.rate_hz, p.start_time_s, np.shape(p.force)[0])
+                               for p in plates}) != 1:
+        return tuple(resample_plate(p, times, cutoff_hz, kinematics_rate_hz) for p in plates)
+    ins = [_wrench_in(p) for p in plates]
+    block = resample(np.concatenate([w for w, _ in ins], axis=1), plates[0].rate_hz,
+                     plates[0].start_time_s, times, _cutoff(cutoff_hz, kinematics_rate_hz))
+    return tuple(_resampled(p, block[:, 6 * i:6 * i + 6], point)
+                 for i, (p, (_, point)) in enumerate(zip(plates, ins, strict=True)))
+
+
+def _cutoff(cutoff_hz: float | None, kinematics_rate_hz: float) -> float:
+    """The anti-alias cutoff, Hz: ``cutoff_hz``, at most 0.4 of the kinematics' rate."""
+    nyquist_cut = 0.4 * kinematics_rate_hz
+    return nyquist_cut if cutoff_hz is None else min(cutoff_hz, nyquist_cut)
+
+
+def _wrench_in(plate: ForcePlate) -> tuple[np.ndarray, np.ndarray]:
+    """A plate's wrench at its own samples ``(n, 6)`` (force N, moment about the plate's
+    point N·m; zero where it is not loaded) and that point, m."""
     f = np.asarray(plate.force, float)
     cop = np.asarray(plate.cop, float)
     free = np.asarray(plate.free_moment, float)
@@ -189,14 +225,17 @@ def resample_plate(
         both_in, _ = _plate_wrench(f, cop, free, point, float(plate.threshold_n))
     else:
         both_in, _ = _plate_wrench_numpy(f, cop, free, point, plate.threshold_n)
-    nyquist_cut = 0.4 * kinematics_rate_hz
-    fc = nyquist_cut if cutoff_hz is None else min(cutoff_hz, nyquist_cut)
-    both = resample(both_in, plate.rate_hz, plate.start_time_s, times, fc)
-    fr, mr = both[:, :3], both[:, 3:]
-    with np.errstate(invalid="ignore"):
-        on = np.isfinite(fr[:, 2]) & (fr[:, 2] > plate.threshold_n)
-    fr = np.where(on[:, None], fr, np.where(np.isfinite(fr), 0.0, np.nan))
-    mr = np.where(on[:, None], mr, np.where(np.isfinite(mr), 0.0, np.nan))
+    return both_in, point
+
+
+def _resampled(plate: ForcePlate, both: np.ndarray, point: np.ndarray) -> ResampledPlate:
+    """The resampled plate from its wrench resampled at the kinematics' frames ``(k, 6)``
+    (a view is fine: everything kept is a new array)."""
+    if both.ndim == 2 and both.shape[1] == 6 and both.dtype == np.float64:
+        # compiled: the numpy steps below, the same values
+        fr, mr, on = _loaded_wrench(both, float(plate.threshold_n))
+    else:
+        fr, mr, on = _loaded_wrench_numpy(both, plate.threshold_n)
     z = _surface_z(plate)
     gr = GroundReaction.from_wrench("", "", nan_to_num(fr), nan_to_num(mr), point, z,
                                     min_force_n=plate.threshold_n)
@@ -204,6 +243,38 @@ def resample_plate(
     points = np.empty(fr.shape)
     points[...] = point  # np.broadcast_to(point, fr.shape).copy()
     return ResampledPlate(plate.name, plate.foot, fr, mr, points, on, z, cop_k)
+
+
+def _loaded_wrench_numpy(both, threshold_n):
+    """The resampled force and moment ``(k, 3)`` each where the plate is loaded (its
+    vertical force finite and above the threshold), elsewhere 0 (NaN where unknown),
+    and that mask (what :func:`_loaded_wrench` compiles)."""
+    fr, mr = both[:, :3], both[:, 3:]
+    with np.errstate(invalid="ignore"):
+        on = np.isfinite(fr[:, 2]) & (fr[:, 2] > threshold_n)
+    fr = np.where(on[:, None], fr, np.where(np.isfinite(fr), 0.0, np.nan))
+    mr = np.where(on[:, None], mr, np.where(np.isfinite(mr), 0.0, np.nan))
+    return fr, mr, on
+
+
+@njit(cache=True, error_model="numpy")
+def _loaded_wrench(both, threshold):  # pragma: no cover - compiled
+    """:func:`_loaded_wrench_numpy` sample by sample: the same values (NaN there is
+    numpy's ``np.nan``), new C-ordered arrays."""
+    k = both.shape[0]
+    fr = np.empty((k, 3))
+    mr = np.empty((k, 3))
+    on = np.empty(k, dtype=np.bool_)
+    for t in range(k):
+        fz = both[t, 2]
+        o = np.isfinite(fz) and fz > threshold
+        on[t] = o
+        for i in range(3):
+            a = both[t, i]
+            b = both[t, 3 + i]
+            fr[t, i] = a if o else (0.0 if np.isfinite(a) else np.nan)
+            mr[t, i] = b if o else (0.0 if np.isfinite(b) else np.nan)
+    return fr, mr, on
 
 
 def _plate_wrench_numpy(f, cop, free, point, threshold_n):
@@ -305,7 +376,7 @@ def plates_to_feet(
         raise ParameterError("plates", "none", "at least one force plate or GRF force set")
     times = body.time
     notes: list[str] = []
-    res = tuple(resample_plate(p, times, cutoff_hz, body.rate_hz) for p in plates)
+    res = resample_plates(plates, times, cutoff_hz, body.rate_hz)
     n = body.n_frames
     force = {s: np.zeros((n, 3)) for s in SIDES}
     moment = {s: np.zeros((n, 3)) for s in SIDES}  # about the lab origin

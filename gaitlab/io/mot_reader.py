@@ -347,14 +347,14 @@ def _sample_rate(path: str | Path, time: np.ndarray) -> float:
     """Uniform sample rate from a time column, Hz (times may be rounded, e.g. 0.0017)."""
     if time.size < 2:
         raise CaptureReadError(path, "fewer than 2 samples: no sample rate")
-    if not np.all(np.isfinite(time)):
+    # compiled: np.isfinite(time).all(), steps = np.diff(time), the first step <= 0,
+    # dt = (time[-1] - time[0]) / (n - 1) and np.max(np.abs(steps - dt)) > 0.5 dt
+    problem, i, dt = _time_steps(np.ascontiguousarray(time, dtype=float))
+    if problem == 1:
         raise CaptureReadError(path, "the time column holds non-numbers")
-    steps = np.diff(time)
-    if np.any(steps <= 0):
-        i = int(np.flatnonzero(steps <= 0)[0])
+    if problem == 2:
         raise CaptureReadError(path, f"time does not increase at sample {i + 2} (t={time[i + 1]})")
-    dt = (time[-1] - time[0]) / (time.size - 1)
-    if np.max(np.abs(steps - dt)) > 0.5 * dt:
+    if problem == 3:
         raise CaptureReadError(path, "the time column is not uniformly sampled")
     rate = 1.0 / dt
     snapped = round(rate)
@@ -418,9 +418,12 @@ def read_grf_file(
                 blame, f"force {spec.name!r}: no columns {spec.torque_id}x/y/z in "
                 f"{Path(path).name}"
             )
-        force = data[:, f_idx].copy()
-        cop = data[:, p_idx] * scale
-        torque = data[:, t_idx] * scale if t_idx is not None else np.zeros_like(force)
+        # compiled: data[:, f_idx].copy(), data[:, p_idx] * scale, data[:, t_idx] * scale
+        # (numpy's gather of three strided columns cost ~20 us an array)
+        force = _columns(data, np.asarray(f_idx, dtype=np.int64))
+        cop = _scaled_columns(data, np.asarray(p_idx, dtype=np.int64), float(scale))
+        torque = (_scaled_columns(data, np.asarray(t_idx, dtype=np.int64), float(scale))
+                  if t_idx is not None else np.zeros_like(force))
         # compiled: cop[~(np.linalg.norm(force, axis=1) >= threshold_n)] = nan, and
         # np.nanmax(np.abs(cop)) over the loaded rows (NaN when none is finite)
         far = _unload_cop(force, cop, float(threshold_n))
@@ -436,6 +439,51 @@ def read_grf_file(
         ))
     return tuple(plates)
 
+
+
+@njit(cache=True, error_model="numpy")
+def _columns(data, idx):  # pragma: no cover - compiled
+    """``data[:, idx].copy()`` of a 2-D float table: a new C-ordered ``(n, len(idx))``
+    array."""
+    n = data.shape[0]
+    out = np.empty((n, idx.size))
+    for t in range(n):
+        for i in range(idx.size):
+            out[t, i] = data[t, idx[i]]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _scaled_columns(data, idx, scale):  # pragma: no cover - compiled
+    """``data[:, idx] * scale`` of a 2-D float table: the same products, laid out as
+    numpy lays out that product (column after column: Fortran order, which later
+    reductions over the samples see), ``(n, len(idx))``."""
+    n = data.shape[0]
+    out = np.empty((idx.size, n))
+    for i in range(idx.size):
+        for t in range(n):
+            out[i, t] = data[t, idx[i]] * scale
+    return out.T
+
+
+@njit(cache=True, error_model="numpy")
+def _time_steps(time):  # pragma: no cover - compiled
+    """``_sample_rate``'s checks of a time column ``(n,)``, n >= 2: (0, 0, dt) when it is
+    uniform, dt = ``(time[-1] - time[0]) / (n - 1)``, s; (1, 0, nan) when a time is not
+    finite; (2, i, nan) when step i (``time[i + 1] - time[i]``) is not positive, the
+    first such; (3, 0, dt) when a step is further than dt / 2 from dt."""
+    n = time.size
+    for t in range(n):
+        if not np.isfinite(time[t]):
+            return 1, 0, np.nan
+    for t in range(n - 1):
+        if time[t + 1] - time[t] <= 0:
+            return 2, t, np.nan
+    dt = (time[n - 1] - time[0]) / (n - 1)
+    for t in range(n - 1):
+        if np.abs((time[t + 1] - time[t]) - dt) > 0.5 * dt:
+            return 3, 0, dt
+    return 0, 0, dt
 
 
 @njit(cache=True, error_model="numpy")
