@@ -279,20 +279,26 @@ def median_middle(s):  # pragma: no cover - compiled
     return out
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _num(v):  # pragma: no cover - compiled
+    """``np.nan_to_num`` of one float: NaN 0.0, +-inf the largest finite float of that
+    sign."""
+    if np.isnan(v):
+        return 0.0
+    if v == np.inf:
+        return _BIG
+    if v == -np.inf:
+        return -_BIG
+    return v
+
+
 @njit(cache=True, error_model="numpy")
 def nan_to_num(a):  # pragma: no cover - compiled
     """``np.nan_to_num(a)`` of a 1-D float array: NaN 0.0, +-inf the largest finite
     float of that sign, a new array."""
     out = np.empty(a.size)
     for i in range(a.size):
-        v = a[i]
-        if np.isnan(v):
-            v = 0.0
-        elif v == np.inf:
-            v = _BIG
-        elif v == -np.inf:
-            v = -_BIG
-        out[i] = v
+        out[i] = _num(a[i])
     return out
 
 
@@ -493,14 +499,7 @@ def body_path(s, dt):  # pragma: no cover - compiled
     n = vel.shape[0]
     for t in range(n):
         for i in range(3):
-            v = vel[t, i]
-            if np.isnan(v):
-                v = 0.0
-            elif v == np.inf:
-                v = _BIG
-            elif v == -np.inf:
-                v = -_BIG
-            vel[t, i] = v
+            vel[t, i] = _num(vel[t, i])
     body = np.zeros((n + 1, 3))
     for t in range(n):
         for i in range(3):
