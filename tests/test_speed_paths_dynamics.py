@@ -98,6 +98,52 @@ def test_median_foot_distance_equals_numpy():
         assert L._median_distance_kernel.py_func(tuple(pts.values()), cop, s0, e0) == want
 
 
+def _side_numpy(force, moment, zsum):
+    """The numpy code :func:`plates_to_feet` ran per foot before ``_side_wrench`` and
+    ``_side_gaps``."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = np.where(force[:, 2] > 0, zsum / force[:, 2], 0.0)
+    z = np.nan_to_num(z)
+    gr = GroundReaction.from_wrench("r", "s", np.nan_to_num(force), np.nan_to_num(moment),
+                                    np.zeros(3), z)
+    unknown = ~np.isfinite(force).all(axis=1)
+    f = gr.force.copy()
+    f[unknown] = np.nan
+    unloaded = ~gr.cop_defined & ~unknown & (np.abs(f).sum(axis=1) == 0)
+    cop = gr.cop.copy()
+    cop[unloaded | unknown] = np.nan
+    free = gr.free_moment.copy()
+    free[unloaded] = 0.0
+    return f, cop, free, gr.cop_defined
+
+
+def test_plates_to_feet_side_kernels_equal_numpy():
+    rng = np.random.default_rng(13)
+    for trial in range(80):
+        n = int(rng.integers(1, 300))
+        force = rng.normal(size=(n, 3)) * 300
+        force[:, 2] = rng.normal(size=n) * 300 + 100
+        force[rng.random(n) < 0.3] = 0.0  # unloaded frames (the feet's swing)
+        force[rng.random(n) < 0.1, 2] = -0.0
+        moment = rng.normal(size=(n, 3)) * 50
+        moment[force[:, 2] == 0] = 0.0
+        zsum = rng.normal(size=n) * force[:, 2] * 0.01
+        if trial % 2:
+            force[rng.random(n) < 0.1] = np.nan  # frames no plate covers
+            moment[np.isnan(force[:, 0])] = np.nan
+            force[rng.integers(0, n), rng.integers(0, 3)] = np.inf
+            zsum[rng.integers(0, n)] = np.nan
+        want = _side_numpy(force, moment, zsum)
+        for wrench, gaps in ((L._side_wrench, L._side_gaps),
+                             (L._side_wrench.py_func, L._side_gaps.py_func)):
+            fn, mn, z = wrench(force, moment, zsum)
+            gr = GroundReaction.from_wrench("r", "s", fn, mn, np.zeros(3), z)
+            got = (*gaps(force, gr.force, gr.cop, gr.free_moment, gr.cop_defined),
+                   gr.cop_defined)
+            for k, (a, b) in enumerate(zip(got, want, strict=True)):
+                assert _same(a, b), (trial, k)
+
+
 def test_filtfilt_columns_equals_scipy():
     rng = np.random.default_rng(13)
     for _ in range(30):

@@ -364,6 +364,47 @@ def _median_distance_kernel(pts, cop, s0, e0):  # pragma: no cover - compiled
     return (s[m // 2 - 1] + s[m // 2]) / 2
 
 
+@njit(cache=True, error_model="numpy")
+def _side_wrench(force, moment, zsum):  # pragma: no cover - compiled
+    """One foot's summed wrench made finite, with its surface height (what
+    :func:`plates_to_feet` did in numpy, the same operations): ``nan_to_num(force)``,
+    ``nan_to_num(moment)`` and ``nan_to_num(where(Fz > 0, zsum / Fz, 0))``."""
+    n = force.shape[0]
+    fn = np.empty((n, 3))
+    mn = np.empty((n, 3))
+    z = np.empty(n)
+    for t in range(n):
+        for i in range(3):
+            fn[t, i] = nan_to_num_scalar(force[t, i])
+            mn[t, i] = nan_to_num_scalar(moment[t, i])
+        fz = force[t, 2]
+        z[t] = nan_to_num_scalar(zsum[t] / fz) if fz > 0 else 0.0
+    return fn, mn, z
+
+
+@njit(cache=True, error_model="numpy")
+def _side_gaps(force, f0, cop0, free0, defined):  # pragma: no cover - compiled
+    """The reduced reaction's gaps (what :func:`plates_to_feet` did in numpy, the same
+    values): force and CoP NaN on frames the plates do not cover (``force`` not finite),
+    CoP NaN and free moment 0 on unloaded frames (no CoP and a zero force); new arrays."""
+    n = force.shape[0]
+    f = f0.copy()
+    cop = cop0.copy()
+    free = free0.copy()
+    for t in range(n):
+        unknown = not (np.isfinite(force[t, 0]) and np.isfinite(force[t, 1])
+                       and np.isfinite(force[t, 2]))
+        if unknown:
+            for i in range(3):
+                f[t, i] = np.nan
+                cop[t, i] = np.nan
+        elif not defined[t] and (abs(f[t, 0]) + abs(f[t, 1])) + abs(f[t, 2]) == 0:
+            for i in range(3):
+                cop[t, i] = np.nan
+                free[t, i] = 0.0
+    return f, cop, free
+
+
 def plates_to_feet(
     body: BodyMotion,
     plates: Sequence[ForcePlate],
@@ -415,19 +456,9 @@ def plates_to_feet(
     origin = np.zeros(3)
     for s in SIDES:
         seg = body.feet[s].segment if s in body.feet else f"foot_{s[0]}"
-        with np.errstate(invalid="ignore", divide="ignore"):
-            z = np.where(force[s][:, 2] > 0, zsum[s] / force[s][:, 2], 0.0)
-        z = nan_to_num(z)
-        gr = GroundReaction.from_wrench(s, seg, nan_to_num(force[s]),
-                                        nan_to_num(moment[s]), origin, z)
-        unknown = ~finite_rows(force[s])  # ~np.isfinite(force[s]).all(axis=1)
-        f = gr.force.copy()
-        f[unknown] = np.nan
-        unloaded = ~gr.cop_defined & ~unknown & (np.abs(f).sum(axis=1) == 0)
-        cop = gr.cop.copy()
-        cop[unloaded | unknown] = np.nan
-        free = gr.free_moment.copy()
-        free[unloaded] = 0.0
+        fn, mn, z = _side_wrench(force[s], moment[s], zsum[s])
+        gr = GroundReaction.from_wrench(s, seg, fn, mn, origin, z)
+        f, cop, free = _side_gaps(force[s], gr.force, gr.cop, gr.free_moment, gr.cop_defined)
         grf[s] = GroundReaction(s, seg, f, cop, free, gr.cop_defined)
     return grf, res, tuple(assignments), notes
 
