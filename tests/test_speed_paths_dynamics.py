@@ -144,6 +144,30 @@ def test_plates_to_feet_side_kernels_equal_numpy():
                 assert _same(a, b), (trial, k)
 
 
+def test_add_stretch_equals_numpy():
+    rng = np.random.default_rng(14)
+    for trial in range(60):
+        n = int(rng.integers(1, 300))
+        f, m, p = (rng.normal(size=(n, 3)) * k for k in (300.0, 50.0, 1.0))
+        if trial % 2:
+            f[rng.random(n) < 0.1] = np.nan
+        sums = (rng.normal(size=(n, 3)) * 100, rng.normal(size=(n, 3)) * 10,
+                rng.normal(size=n))
+        s0 = int(rng.integers(0, n))
+        e0 = int(rng.integers(s0, n + 1))
+        surface_z = float(rng.normal() * 0.01)
+        want = [a.copy() for a in sums]  # what plates_to_feet did in numpy
+        sl = slice(s0, e0)
+        want[0][sl] += f[sl]
+        want[1][sl] += m[sl] + np.cross(p[sl], f[sl])
+        want[2][sl] += surface_z * f[sl, 2]
+        for kernel in (L._add_stretch, L._add_stretch.py_func):
+            got = [a.copy() for a in sums]
+            kernel(*got, f, m, p, surface_z, s0, e0)
+            for a, b in zip(got, want, strict=True):
+                assert _same(a, b), trial
+
+
 def test_filtfilt_columns_equals_scipy():
     rng = np.random.default_rng(13)
     for _ in range(30):

@@ -365,6 +365,23 @@ def _median_distance_kernel(pts, cop, s0, e0):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _add_stretch(fs, ms, zs, f, m, p, surface_z, s0, e0):  # pragma: no cover - compiled
+    """One plate's loaded stretch ``s0:e0`` added to a foot's sums in place (what
+    :func:`plates_to_feet` did in numpy, the same operations): ``fs += f``,
+    ``ms += m + cross(p, f)``, ``zs += surface_z * f[:, 2]``."""
+    for t in range(s0, e0):
+        c0 = p[t, 1] * f[t, 2] - p[t, 2] * f[t, 1]
+        c1 = p[t, 2] * f[t, 0] - p[t, 0] * f[t, 2]
+        c2 = p[t, 0] * f[t, 1] - p[t, 1] * f[t, 0]
+        for i in range(3):
+            fs[t, i] += f[t, i]
+        ms[t, 0] += m[t, 0] + c0
+        ms[t, 1] += m[t, 1] + c1
+        ms[t, 2] += m[t, 2] + c2
+        zs[t] += surface_z * f[t, 2]
+
+
+@njit(cache=True, error_model="numpy")
 def _side_wrench(force, moment, zsum):  # pragma: no cover - compiled
     """One foot's summed wrench made finite, with its surface height (what
     :func:`plates_to_feet` did in numpy, the same operations): ``nan_to_num(force)``,
@@ -446,9 +463,8 @@ def plates_to_feet(
                     assignments.append(PlateAssignment(rp.name, None, t0, t1, dist, by))
                     continue
             assignments.append(PlateAssignment(rp.name, side, t0, t1, dist, by))
-            force[side][sl] += rp.force[sl]
-            moment[side][sl] += rp.moment[sl] + cross(rp.point[sl], rp.force[sl])
-            zsum[side][sl] += rp.surface_z * rp.force[sl, 2]
+            _add_stretch(force[side], moment[side], zsum[side], rp.force, rp.moment,
+                         rp.point, float(rp.surface_z), s0, e0)
         for s in SIDES:  # frames the plates do not cover are unknown, not unloaded
             force[s][nan] = np.nan
             moment[s][nan] = np.nan
