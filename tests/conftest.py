@@ -58,3 +58,21 @@ def window(qtbot, tmp_path):
     w.show()
     yield w
     destroy_window(qtbot, w)
+
+
+@pytest.fixture
+def ik_blocks_solved(monkeypatch) -> list[int]:
+    """The frame count of each block the OpenSim model's inverse kinematics solves
+    (``gaitlab.model.opensim_ik._pose_block`` wrapped), in order: what ran before a
+    cancel."""
+    from gaitlab.model import opensim_ik
+
+    solved: list[int] = []
+    block = opensim_ik._pose_block
+
+    def counted(*args):
+        solved.append(args[1].n_frames)
+        return block(*args)
+
+    monkeypatch.setattr(opensim_ik, "_pose_block", counted)
+    return solved

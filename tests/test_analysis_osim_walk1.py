@@ -146,7 +146,8 @@ def test_records(with_model):
                for a in model["assumptions"])
 
 
-def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch):
+def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch,
+                                                ik_blocks_solved):
     """The analysis yields the inverse kinematics' steps, block by block, and the model
     joints', within its model step (its expected share of the bar, model_share: 0.048
     on these 151 frames, from 0.8 of the rest), its fractions never going back;
@@ -178,14 +179,8 @@ def test_progress_and_cancel_in_the_model_step(shared_data, monkeypatch):
     assert [s.message for s in located] == [f"the model's {j} located" for j in (
         "hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")]
     assert located[-1].fraction == pytest.approx(lo + share)
-    solved = []
-    block = opensim_ik._pose_block
-
-    def counted(*args):
-        solved.append(args[1].n_frames)
-        return block(*args)
-
-    monkeypatch.setattr(opensim_ik, "_pose_block", counted)
+    solved = ik_blocks_solved
+    solved.clear()  # (only the blocks of the run cancelled below)
     seen = []
     with pytest.raises(JobCancelled):
         run_job(analyze(f / "subject01_walk1.trc", settings), seen.append,

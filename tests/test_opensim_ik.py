@@ -108,7 +108,8 @@ def test_against_opensim_inverse_kinematics(data, pose):
     np.testing.assert_array_equal(blocks.rms_m, pose.rms_m)
 
 
-def test_the_job_steps_per_block_and_cancels_between_blocks(data, pose, monkeypatch):
+def test_the_job_steps_per_block_and_cancels_between_blocks(data, pose, monkeypatch,
+                                                             ik_blocks_solved):
     """pose_model_job: one progress step per block (fractions increasing to 1), the same
     result as pose_model; cancelled after its first step, it has solved one block."""
     from gaitlab.errors import JobCancelled
@@ -125,14 +126,8 @@ def test_the_job_steps_per_block_and_cancels_between_blocks(data, pose, monkeypa
         np.testing.assert_array_equal(got.coordinates[c], pose.coordinates[c], err_msg=c)
     for b in pose.bodies:
         np.testing.assert_array_equal(got.bodies[b].origin, pose.bodies[b].origin)
-    solved = []
-    block = opensim_ik._pose_block
-
-    def counted(*args):
-        solved.append(args[1].n_frames)
-        return block(*args)
-
-    monkeypatch.setattr(opensim_ik, "_pose_block", counted)
+    solved = ik_blocks_solved
+    solved.clear()  # (only the blocks of the run cancelled below)
     seen = []
     with pytest.raises(JobCancelled):
         run_job(opensim_ik.pose_model_job(model, markers), seen.append, lambda: bool(seen))
