@@ -23,6 +23,29 @@ __all__ = ["median_lanes", "percentile_columns", "group_mean", "marker_std_max",
 _BIG = float(np.finfo(float).max)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _middle(lo, hi, c):  # pragma: no cover - compiled
+    """The median of ``c`` sorted finite values from their two middle ones (``lo`` at
+    ``(c - 1) // 2``, ``hi`` at ``c // 2``), as numpy's median gives it (``+ 0.0``: no
+    negative zero)."""
+    if c % 2 == 1:
+        return lo + 0.0
+    return (lo + hi) / 2 + 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _num(v):  # pragma: no cover - compiled
+    """``np.nan_to_num`` of one float: NaN 0.0, +-inf the largest finite float of that
+    sign."""
+    if np.isnan(v):
+        return 0.0
+    if v == np.inf:
+        return _BIG
+    if v == -np.inf:
+        return -_BIG
+    return v
+
+
 @njit(cache=True, error_model="numpy")
 def median_lanes(s):  # pragma: no cover - compiled
     """``np.nanmedian(a, axis=1)`` of a 2-D array from its rows sorted (``np.sort(a,
@@ -37,12 +60,7 @@ def median_lanes(s):  # pragma: no cover - compiled
         if c == 0:
             out[r] = np.nan
             continue
-        lo = s[r, (c - 1) // 2]
-        hi = s[r, c // 2]
-        if c % 2 == 1:
-            out[r] = lo + 0.0
-        else:
-            out[r] = (lo + hi) / 2 + 0.0
+        out[r] = _middle(s[r, (c - 1) // 2], s[r, c // 2], c)
     return out
 
 
@@ -270,26 +288,8 @@ def median_middle(s):  # pragma: no cover - compiled
             if c == 0:
                 out[i, j] = np.nan
                 continue
-            lo = s[i, (c - 1) // 2, j]
-            hi = s[i, c // 2, j]
-            if c % 2 == 1:
-                out[i, j] = lo + 0.0
-            else:
-                out[i, j] = (lo + hi) / 2 + 0.0
+            out[i, j] = _middle(s[i, (c - 1) // 2, j], s[i, c // 2, j], c)
     return out
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _num(v):  # pragma: no cover - compiled
-    """``np.nan_to_num`` of one float: NaN 0.0, +-inf the largest finite float of that
-    sign."""
-    if np.isnan(v):
-        return 0.0
-    if v == np.inf:
-        return _BIG
-    if v == -np.inf:
-        return -_BIG
-    return v
 
 
 @njit(cache=True, error_model="numpy")
@@ -360,12 +360,7 @@ def median_group_offset(pos, ia, ib):  # pragma: no cover - compiled
             out[i] = np.nan
             continue
         s = np.sort(buf[:c])
-        lo = s[(c - 1) // 2]
-        hi = s[c // 2]
-        if c % 2 == 1:
-            out[i] = lo + 0.0
-        else:
-            out[i] = (lo + hi) / 2 + 0.0
+        out[i] = _middle(s[(c - 1) // 2], s[c // 2], c)
     return out
 
 
