@@ -125,6 +125,24 @@ def run_opensim_ik(python: Path, model: Path, trc: Path, window: tuple[float, fl
         return o, read_opensim_motion(o["ik_mot"])
 
 
+def opensim_ik_or_report(skip: bool, result: dict, model: Path, trc: Path,
+                         window: tuple[float, float]):
+    """OpenSim found (:func:`opensim_or_report`), its IK run (:func:`run_opensim_ik`) and
+    the heading of its numbers printed (version, how it was found, marker tasks, the
+    coordinates held): the worker's JSON and its .mot; None when OpenSim is skipped,
+    missing or failed (the benchmark's JSON line ``result`` then printed)."""
+    py, how = opensim_or_report(skip, result)
+    if py is None:
+        return None
+    run = run_opensim_ik(py, model, trc, window, result)
+    if run is None:
+        return None
+    o = run[0]
+    print(f"OpenSim {opensim_version(py)} ({how}), {o['markers']} marker tasks, weight "
+          f"{o['marker_weight']:g}, {', '.join(o['held_at_zero'])} held at 0:")
+    return run
+
+
 if __name__ == "__main__":  # python benchmarks/_opensim_env.py: install and report
     exe, how = opensim_python()
     print(exe, how, opensim_version(exe) if exe else "")

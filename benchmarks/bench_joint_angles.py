@@ -43,7 +43,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
-from _opensim_env import opensim_or_report, opensim_version, run_opensim_ik  # noqa: E402
+from _opensim_env import opensim_ik_or_report  # noqa: E402
 
 TARGET = 200.0
 
@@ -213,16 +213,11 @@ def main() -> int:
                     "gaitlab_cpu_s": g.cpu_s, "gaitlab_wall_s": g.wall_s,
                     "gaitlab_read_cpu_s": g_read.cpu_s, "gaitlab_model_cpu_s": g_model.cpu_s,
                     "gaitlab_long_per_frame_cpu_s": g_long.cpu_s / lf, "cold_start": cold}
-    py, how = opensim_or_report(args.no_opensim, result)
-    if py is None:
-        return 0
-    run = run_opensim_ik(py, C.MODEL_OSIM, C.WALK_TRC, C.WINDOW, result)
+    run = opensim_ik_or_report(args.no_opensim, result, C.MODEL_OSIM, C.WALK_TRC, C.WINDOW)
     if run is None:
         return 0
     o, ik = run
     no = o["frames"]
-    print(f"OpenSim {opensim_version(py)} ({how}), {o['markers']} marker tasks, weight "
-          f"{o['marker_weight']:g}, {', '.join(o['held_at_zero'])} held at 0:")
     print(f"  InverseKinematicsTool.run() (reads the TRC, writes the .mot): "
           f"{C.ms(o['tool_cpu_s'])} for {no} frames = {C.us(o['tool_cpu_s'] / no)}/frame "
           f"[{C.us(o['tool_best_s'] / no)}]")

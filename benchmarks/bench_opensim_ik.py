@@ -37,7 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
-from _opensim_env import opensim_or_report, opensim_version, run_opensim_ik  # noqa: E402
+from _opensim_env import opensim_ik_or_report  # noqa: E402
 
 COMPARED = ("hip_flexion_r", "hip_adduction_r", "knee_angle_r", "ankle_angle_r",
             "hip_flexion_l", "knee_angle_l", "ankle_angle_l")
@@ -85,16 +85,11 @@ def main() -> int:
                     "gaitlab_trial_per_frame_cpu_s": g_trial.cpu_s / nt,
                     "gaitlab_long_frames": lf,
                     "gaitlab_long_per_frame_cpu_s": g_long.cpu_s / lf}
-    py, how = opensim_or_report(args.no_opensim, result)
-    if py is None:
-        return 0
-    run = run_opensim_ik(py, C.MODEL_OSIM, C.WALK_TRC, C.WINDOW, result)
+    run = opensim_ik_or_report(args.no_opensim, result, C.MODEL_OSIM, C.WALK_TRC, C.WINDOW)
     if run is None:
         return 0
     o, ik = run
     no = o["frames"]
-    print(f"OpenSim {opensim_version(py)} ({how}), {o['markers']} marker tasks, weight "
-          f"{o['marker_weight']:g}, {', '.join(o['held_at_zero'])} held at 0:")
     print(f"  InverseKinematicsSolver alone: {C.ms(o['solver_cpu_s'])} for {no} frames = "
           f"{C.us(o['solver_cpu_s'] / no)}/frame [{C.us(o['solver_best_s'] / no)}] "
           f"(first-frame assemble {C.ms(o['assemble_s'])}, then "
